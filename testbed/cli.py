@@ -1,0 +1,113 @@
+"""``llt-testbed``: thin command-line layer over tested functions.
+
+Every subcommand's handler lives beside the code it drives (``testbed.run.cli_simulate`` ...) and
+returns an exit status. Bad input of any kind ends in one line on stderr naming the problem and a
+non-zero exit, never a traceback (``--debug`` shows one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+__all__ = ["main", "build_parser"]
+
+# subcommand -> "module:function"; modules are imported only when their command runs, so that
+# `llt-testbed --help` is fast and an estimator change never needs pybullet to parse arguments.
+_HANDLERS = {
+    "simulate": "testbed.run:cli_simulate",
+    "validate": "testbed.validate:cli_validate",
+    "campaign": "testbed.campaign:cli_campaign",
+    "replay": "testbed.replay:cli_replay",
+    "regress": "testbed.regress:cli_regress",
+    "bench": "testbed.bench:cli_bench",
+}
+
+
+def _speed(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"speed must be a number in km/h, got {text!r}") from None
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="llt-testbed",
+        description="Validation testbed for lateral load transfer estimators on a tractor-semitrailer "
+                    "(Kamnik, Böttiger & Hunt 2003), simulated in PyBullet.")
+    p.add_argument("--debug", action="store_true", help="show a traceback on errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    s = sub.add_parser("simulate", help="simulate one run and write timeseries.csv and summary.json")
+    s.add_argument("--manoeuvre", required=True, help="spiral or dlc")
+    s.add_argument("--loading", required=True, help="a loading of the paper's Table 1, e.g. full, upward, empty")
+    s.add_argument("--speed-kmh", required=True, type=_speed, help="constant forward speed (km/h)")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--duration-s", type=float, default=15.0, help="recorded duration (s), default 15")
+    s.add_argument("--dt-s", type=float, default=0.001, help="physics step (s), default 0.001")
+    s.add_argument("--sensors", default="ideal", help="sensor profile: ideal (default) or realistic")
+    s.add_argument("--estimator", action="append", default=None, metavar="NAME",
+                   help="estimator to run (repeatable): a built-in name or 'package.module:Class'; "
+                        "default: all built-ins")
+    s.add_argument("--seed", type=int, default=0, help="seed of the run's random generator, default 0")
+    s.add_argument("--mcap", action="store_true", help="also write DIR/run.mcap")
+
+    v = sub.add_parser("validate", help="run the physics validation checks; exit 0 only if all pass")
+    v.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+
+    c = sub.add_parser("campaign", help="run a campaign file: one MCAP log per run, metrics and a report")
+    c.add_argument("file", help="campaign TOML file, e.g. campaigns/paper.toml")
+    c.add_argument("--out", required=True, help="output folder (a rerun into it resumes)")
+    c.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    c.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on a Dask distributed cluster")
+    c.add_argument("--no-report", action="store_true", help="skip report.md and figures")
+
+    r = sub.add_parser("replay", help="run estimators on the sensor topics of recorded logs")
+    r.add_argument("path", help="one .mcap log or a campaign folder")
+    r.add_argument("--estimator", action="append", default=None, metavar="NAME",
+                   help="estimator to run (repeatable); default: those recorded in the log")
+    r.add_argument("--out", help="output folder for metrics.csv (default: print a summary only)")
+
+    g = sub.add_parser("regress", help="gate estimator changes against a baseline of metrics")
+    g.add_argument("--baseline", required=True, help="baseline JSON file")
+    src = g.add_mutually_exclusive_group(required=True)
+    src.add_argument("--campaign", help="campaign TOML file to simulate")
+    src.add_argument("--logs", help="campaign folder of recorded logs to replay (fast path)")
+    g.add_argument("--estimator", action="append", default=None, metavar="NAME",
+                   help="estimator to evaluate (repeatable); default: those in the baseline")
+    g.add_argument("--update", action="store_true", help="write a new baseline instead of comparing")
+    g.add_argument("--workers", type=int, default=None, help="local worker processes when simulating")
+
+    b = sub.add_parser("bench", help="measure the simulation loop, logging, estimators and campaign throughput")
+    b.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    b.add_argument("--quick", action="store_true", help="shorter measurements (less precise)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    module_name, _, func_name = _HANDLERS[args.command].partition(":")
+    try:
+        handler = getattr(importlib.import_module(module_name), func_name)
+        status = handler(args)
+    except KeyboardInterrupt:
+        print("llt-testbed: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the one place that turns any failure into one line
+        if args.debug:
+            raise
+        msg = str(exc) or type(exc).__name__
+        if isinstance(exc, KeyError) and exc.args:
+            msg = str(exc.args[0])
+        print(f"llt-testbed {args.command}: error: {msg.splitlines()[0] if msg else type(exc).__name__}",
+              file=sys.stderr)
+        return 2
+    return int(status or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
