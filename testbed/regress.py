@@ -1,0 +1,453 @@
+"""Estimator regression gate: compare an evaluation's tidy metrics with a stored baseline.
+
+``llt-testbed regress --baseline FILE (--campaign FILE | --logs DIR) [--estimator NAME ...] [--update]``
+
+- ``--campaign`` simulates the campaign's runs (with the estimators given, or the baseline's);
+  ``--logs`` replays recorded logs (the fast path: no simulation).
+- Every metric row (run × estimator × signal × metric) is compared with the baseline's within the
+  per-metric tolerance stored *in the baseline*; a readable table says what improved and what
+  regressed, by how much. Exit 0 when nothing regressed, 1 when something did.
+- ``--update`` writes the evaluation as the new baseline (with versions, seeds, configurations).
+- A comparison whose run configurations differ from the baseline's is refused with a message naming
+  the first difference: numbers from different runs are not comparable.
+
+The baseline is JSON (diffable in review): ``format``, ``source``, ``runs`` (each run's configuration
+without its estimator list), ``estimators``, ``versions``, ``tolerances`` and ``metrics`` rows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import pandas as pd
+
+__all__ = [
+    "BASELINE_FORMAT",
+    "DEFAULT_TOLERANCES",
+    "GateError",
+    "Baseline",
+    "GateResult",
+    "compare",
+    "evaluate_campaign",
+    "evaluate_logs",
+    "make_baseline",
+    "load_baseline",
+    "save_baseline",
+    "gate",
+    "cli_regress",
+]
+
+BASELINE_FORMAT = "llt-testbed-baseline/1"
+
+KEY = ["run_id", "estimator", "signal", "metric"]
+
+# Per-metric policy: which direction is better, and the tolerance within which a change is noise.
+# tol = max(abs, rel * |baseline|). The absolute floors are well above the run-to-run spread of a
+# deterministic simulation (0 on one machine) and above the floating-point differences seen between
+# machines, and well below the effect of a real estimator change (a 0.01 LLT bias shifts rms by ~0.01).
+DEFAULT_TOLERANCES: dict[str, dict[str, Any]] = {
+    "rms": {"better": "lower", "abs": 0.002, "rel": 0.02},
+    "rms_high": {"better": "lower", "abs": 0.003, "rel": 0.03},
+    "peak_error": {"better": "lower", "abs": 0.01, "rel": 0.03},
+    "bias": {"better": "abs_lower", "abs": 0.002, "rel": 0.05},
+    "lag_s": {"better": "abs_lower", "abs": 0.05, "rel": 0.0},
+    "wheel_lift_delay_s": {"better": "lower", "abs": 0.05, "rel": 0.0},
+    "wheel_lift_missed": {"better": "lower", "abs": 0.5, "rel": 0.0},
+    "lead_time_s@0.8": {"better": "higher", "abs": 0.05, "rel": 0.0},
+    "lead_time_s@0.9": {"better": "higher", "abs": 0.05, "rel": 0.0},
+    "hit@0.8": {"better": "higher", "abs": 0.5, "rel": 0.0},
+    "hit@0.9": {"better": "higher", "abs": 0.5, "rel": 0.0},
+    "miss@0.8": {"better": "lower", "abs": 0.5, "rel": 0.0},
+    "miss@0.9": {"better": "lower", "abs": 0.5, "rel": 0.0},
+    "false_alarm@0.8": {"better": "lower", "abs": 0.5, "rel": 0.0},
+    "false_alarm@0.9": {"better": "lower", "abs": 0.5, "rel": 0.0},
+}
+_FALLBACK_TOLERANCE = {"better": "lower", "abs": 1e-6, "rel": 0.01}
+
+
+class GateError(ValueError):
+    """A baseline or evaluation that cannot be compared (missing, malformed, different runs)."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Baseline
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Baseline:
+    runs: tuple[dict, ...]
+    estimators: tuple[str, ...]
+    metrics: pd.DataFrame
+    tolerances: dict[str, dict[str, Any]]
+    versions: dict[str, str] = field(default_factory=dict)
+    source: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        rows = [
+            {k: _json_value(r[k]) for k in KEY + ["value"]}
+            for r in self.metrics.sort_values(KEY).to_dict("records")
+        ]
+        doc = {
+            "format": BASELINE_FORMAT,
+            "source": self.source,
+            "versions": self.versions,
+            "estimators": list(self.estimators),
+            "runs": list(self.runs),
+            "tolerances": self.tolerances,
+            "metrics": rows,
+        }
+        return json.dumps(doc, indent=1, sort_keys=False, allow_nan=True) + "\n"
+
+
+def _json_value(v):
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    if hasattr(v, "item"):
+        v = v.item()
+    return v
+
+
+def _run_key(cfg: Mapping[str, Any]) -> dict:
+    """A run's configuration as compared by the gate: everything but its estimator list."""
+    return {k: v for k, v in sorted(cfg.items()) if k != "estimators"}
+
+
+def package_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0]}
+    for name in ("llt-testbed", "numpy", "scipy", "pybullet", "filterpy", "pandas", "mcap"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    try:
+        here = Path(__file__).resolve().parent
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                                timeout=5)
+        if commit.returncode == 0:
+            out["git_commit"] = commit.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return out
+
+
+def make_baseline(metrics: pd.DataFrame, runs: Iterable[Mapping[str, Any]], estimators: Sequence[str],
+                  *, source: Mapping[str, Any] | None = None,
+                  tolerances: Mapping[str, Mapping[str, Any]] | None = None) -> Baseline:
+    _check_metrics_table(metrics, "evaluation")
+    return Baseline(
+        runs=tuple(sorted((_run_key(r) for r in runs), key=lambda d: json.dumps(d, sort_keys=True))),
+        estimators=tuple(estimators),
+        metrics=metrics[KEY + ["value"]].reset_index(drop=True),
+        tolerances={k: dict(v) for k, v in (tolerances or DEFAULT_TOLERANCES).items()},
+        versions=package_versions(),
+        source=dict(source or {}),
+    )
+
+
+def save_baseline(baseline: Baseline, path: str | os.PathLike) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(baseline.to_json())
+    os.replace(tmp, path)
+
+
+def load_baseline(path: str | os.PathLike) -> Baseline:
+    path = Path(path)
+    if not path.is_file():
+        raise GateError(f"baseline {path} not found (create one with --update)")
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise GateError(f"baseline {path} is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("format") != BASELINE_FORMAT:
+        raise GateError(f"baseline {path} is not a {BASELINE_FORMAT} file")
+    for key in ("runs", "estimators", "tolerances", "metrics"):
+        if key not in doc:
+            raise GateError(f"baseline {path} has no {key!r}")
+    rows = doc["metrics"]
+    try:
+        metrics = pd.DataFrame(rows, columns=KEY + ["value"])
+        metrics["value"] = metrics["value"].astype(float)
+    except (TypeError, ValueError) as exc:
+        raise GateError(f"baseline {path}: malformed metrics ({exc})") from None
+    return Baseline(runs=tuple(_run_key(r) for r in doc["runs"]), estimators=tuple(doc["estimators"]),
+                    metrics=metrics, tolerances=doc["tolerances"], versions=doc.get("versions", {}),
+                    source=doc.get("source", {}))
+
+
+def _check_metrics_table(df: pd.DataFrame, what: str) -> None:
+    missing = [c for c in KEY + ["value"] if c not in df.columns]
+    if missing:
+        raise GateError(f"{what} metrics lack column(s) {', '.join(missing)}")
+
+
+# --------------------------------------------------------------------------------------------------
+# Comparison
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GateResult:
+    """The gate's verdict. ``table``: one row per compared metric with ``baseline``, ``value``,
+    ``change``, ``tolerance`` and ``verdict`` in {"regressed", "improved", "unchanged", "new", "missing"}."""
+
+    table: pd.DataFrame
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def regressed(self) -> pd.DataFrame:
+        return self.table[self.table["verdict"] == "regressed"]
+
+    @property
+    def improved(self) -> pd.DataFrame:
+        return self.table[self.table["verdict"] == "improved"]
+
+    @property
+    def passed(self) -> bool:
+        return self.regressed.empty
+
+    def format(self, *, max_rows: int = 40) -> str:
+        return format_table(self, max_rows=max_rows)
+
+
+def _policy(tolerances: Mapping[str, Mapping[str, Any]], metric: str) -> Mapping[str, Any]:
+    return tolerances.get(metric, _FALLBACK_TOLERANCE)
+
+
+def _verdict(old: float, new: float, pol: Mapping[str, Any]) -> tuple[str, float, float]:
+    """(verdict, signed change in the 'better' sense (positive = worse), tolerance)."""
+    tol = max(float(pol.get("abs", 0.0)), float(pol.get("rel", 0.0)) * abs(old) if math.isfinite(old) else 0.0)
+    old_nan, new_nan = not math.isfinite(old), not math.isfinite(new)
+    if old_nan and new_nan:
+        return "unchanged", 0.0, tol
+    if new_nan:
+        return "regressed", math.inf, tol          # an output that existed is gone
+    if old_nan:
+        return "improved", -math.inf, tol          # an output that did not exist now does
+    better = pol.get("better", "lower")
+    if better == "higher":
+        worse_by = old - new
+    elif better == "abs_lower":
+        worse_by = abs(new) - abs(old)
+    else:
+        worse_by = new - old
+    if worse_by > tol:
+        return "regressed", worse_by, tol
+    if worse_by < -tol:
+        return "improved", worse_by, tol
+    return "unchanged", worse_by, tol
+
+
+def compare(baseline: Baseline, metrics: pd.DataFrame, runs: Iterable[Mapping[str, Any]]) -> GateResult:
+    """Compare an evaluation (tidy ``metrics`` of ``runs``) with ``baseline``.
+
+    Raises ``GateError`` if the evaluated runs are not the baseline's runs (compared by configuration,
+    estimator lists aside)."""
+    _check_metrics_table(metrics, "evaluation")
+    now_runs = sorted((_run_key(r) for r in runs), key=lambda d: json.dumps(d, sort_keys=True))
+    base_runs = sorted(baseline.runs, key=lambda d: json.dumps(d, sort_keys=True))
+    if now_runs != base_runs:
+        raise GateError(_describe_run_difference(base_runs, now_runs))
+    warnings = []
+    now_versions = package_versions()
+    for name in ("pybullet", "numpy", "filterpy"):
+        if name in baseline.versions and now_versions.get(name) != baseline.versions[name]:
+            warnings.append(f"{name} {now_versions.get(name)} differs from the baseline's {baseline.versions[name]}")
+
+    evaluated = set(metrics["estimator"].unique())
+    base = baseline.metrics[baseline.metrics["estimator"].isin(evaluated)]
+    merged = base.merge(metrics[KEY + ["value"]], on=KEY, how="outer", suffixes=("_base", "_now"),
+                        indicator=True)
+    rows = []
+    for r in merged.to_dict("records"):
+        old, new = r["value_base"], r["value_now"]
+        if r["_merge"] == "right_only":
+            verdict, change, tol = "new", math.nan, math.nan
+        elif r["_merge"] == "left_only":
+            verdict, change, tol = "missing", math.nan, math.nan
+        else:
+            verdict, change, tol = _verdict(float(old), float(new), _policy(baseline.tolerances, r["metric"]))
+        rows.append({**{k: r[k] for k in KEY}, "baseline": old, "value": new, "worse_by": change,
+                     "tolerance": tol, "verdict": verdict})
+    table = pd.DataFrame(rows, columns=KEY + ["baseline", "value", "worse_by", "tolerance", "verdict"])
+    # A metric the baseline had that the evaluation lost is a regression of the gate's coverage.
+    table.loc[table["verdict"] == "missing", "verdict"] = "regressed"
+    new_est = sorted(evaluated - set(baseline.estimators))
+    if new_est:
+        warnings.append(f"no baseline for estimator(s) {', '.join(new_est)}: reported as new, not gated "
+                        f"(add them with --update)")
+    return GateResult(table=table.sort_values(KEY).reset_index(drop=True), warnings=tuple(warnings))
+
+
+def _describe_run_difference(base_runs: list[dict], now_runs: list[dict]) -> str:
+    base_ids = {_rid(r) for r in base_runs}
+    now_ids = {_rid(r) for r in now_runs}
+    if base_ids != now_ids:
+        only_base = sorted(base_ids - now_ids)
+        only_now = sorted(now_ids - base_ids)
+        parts = []
+        if only_base:
+            parts.append(f"baseline has run(s) {', '.join(only_base[:3])} the evaluation lacks")
+        if only_now:
+            parts.append(f"evaluation has run(s) {', '.join(only_now[:3])} the baseline lacks")
+        return "configurations differ from the baseline: " + "; ".join(parts)
+    by_id = {_rid(r): r for r in base_runs}
+    for r in now_runs:
+        b = by_id[_rid(r)]
+        for k in sorted(set(b) | set(r)):
+            if b.get(k) != r.get(k):
+                return (f"configurations differ from the baseline: run {_rid(r)} has {k} = {r.get(k)!r}, "
+                        f"the baseline {b.get(k)!r}")
+    return "configurations differ from the baseline"
+
+
+def _rid(cfg: Mapping[str, Any]) -> str:
+    from .config import RunConfig
+
+    try:
+        return RunConfig.from_dict({**cfg, "estimators": ()}).run_id
+    except Exception:  # a malformed stored config still gets a readable name
+        return json.dumps(cfg, sort_keys=True)
+
+
+def format_table(result: GateResult, *, max_rows: int = 40) -> str:
+    t = result.table
+    counts = t["verdict"].value_counts()
+    lines = []
+    shown = t[t["verdict"].isin(["regressed", "improved"])].copy()
+    shown["_order"] = shown["verdict"].map({"regressed": 0, "improved": 1})
+    shown["_mag"] = -shown["worse_by"].abs()
+    shown = shown.sort_values(["_order", "estimator", "signal", "metric", "_mag"])
+    if not shown.empty:
+        hdr = f"{'verdict':<10} {'estimator':<16} {'signal':<6} {'metric':<18} {'run':<22} {'baseline':>9} {'now':>9} {'change':>9}"
+        lines += [hdr, "-" * len(hdr)]
+        for r in shown.head(max_rows).to_dict("records"):
+            change = r["value"] - r["baseline"] if _finite(r["value"]) and _finite(r["baseline"]) else math.nan
+            lines.append(f"{r['verdict'].upper():<10} {r['estimator']:<16} {r['signal']:<6} {r['metric']:<18} "
+                         f"{r['run_id']:<22} {_fmt(r['baseline']):>9} {_fmt(r['value']):>9} {_fmt(change, True):>9}")
+        if len(shown) > max_rows:
+            lines.append(f"... and {len(shown) - max_rows} more")
+        lines.append("")
+    # Per estimator × signal × metric summary of the r.m.s. error, the paper's headline number.
+    both = t[t["verdict"].isin(["regressed", "improved", "unchanged"]) & (t["metric"] == "rms")]
+    if not both.empty:
+        g = both.groupby(["estimator", "signal"]).agg(baseline=("baseline", "mean"), now=("value", "mean"))
+        lines.append("mean r.m.s. error over runs:")
+        for (est, sig), r in g.iterrows():
+            lines.append(f"  {est:<16} {sig:<6} {_fmt(r['baseline'])} -> {_fmt(r['now'])} "
+                         f"({_fmt(r['now'] - r['baseline'], True)})")
+        lines.append("")
+    lines += [f"warning: {w}" for w in result.warnings]
+    lines.append(f"{int(counts.get('regressed', 0))} regressed, {int(counts.get('improved', 0))} improved, "
+                 f"{int(counts.get('unchanged', 0))} unchanged, {int(counts.get('new', 0))} new "
+                 f"-> {'PASS' if result.passed else 'FAIL'}")
+    return "\n".join(lines)
+
+
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+def _fmt(x, signed: bool = False) -> str:
+    if not _finite(x):
+        return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else str(x)
+    return f"{x:+.4f}" if signed else f"{x:.4f}"
+
+
+# --------------------------------------------------------------------------------------------------
+# Evaluation: simulate a campaign, or replay logs
+# --------------------------------------------------------------------------------------------------
+def evaluate_campaign(campaign_file: str | os.PathLike, estimators: Sequence[str] | None, *,
+                      out_dir: str | os.PathLike | None = None, workers: int | None = None,
+                      progress: bool = False) -> tuple[pd.DataFrame, list[dict], str]:
+    """Simulate ``campaign_file`` (estimators replaced by ``estimators`` if given); return
+    (metrics, run configurations, campaign name)."""
+    from dataclasses import replace
+
+    from .campaign import load_campaign, run_campaign
+
+    campaign = load_campaign(campaign_file)
+    if estimators:
+        campaign = replace(campaign, runs=tuple(replace(r, estimators=tuple(estimators)) for r in campaign.runs))
+    tmp = None
+    if out_dir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="llt-regress-")
+        out_dir = tmp.name
+    try:
+        outcome = run_campaign(campaign, out_dir, workers=workers, progress=progress, report=False)
+        if not outcome.ok:
+            raise GateError(f"campaign {campaign_file}: {outcome.n_failed} run(s) failed; see {out_dir}/runs")
+        metrics = pd.read_csv(Path(out_dir) / "metrics.csv")
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return metrics, [r.to_dict() for r in campaign.runs], campaign.name
+
+
+def evaluate_logs(logs: str | os.PathLike, estimators: Sequence[str] | None) -> tuple[pd.DataFrame, list[dict]]:
+    """Replay recorded logs (a campaign folder or one .mcap); return (metrics, run configurations)."""
+    from .mcap_log import read_run_log
+    from .replay import log_paths, replay
+
+    paths = log_paths(logs)
+    runs = [read_run_log(p).config.to_dict() for p in paths]
+    metrics = replay(logs, estimators=list(estimators) if estimators else None)
+    return metrics, runs
+
+
+def gate(baseline: str | os.PathLike, *, campaign: str | os.PathLike | None = None,
+         logs: str | os.PathLike | None = None, estimators: Sequence[str] | None = None,
+         workers: int | None = None) -> GateResult:
+    """The gate as a function (the pytest helper and the CLI call this)."""
+    if (campaign is None) == (logs is None):
+        raise GateError("give exactly one of campaign= or logs=")
+    base = load_baseline(baseline)
+    ests = list(estimators) if estimators else list(base.estimators)
+    if campaign is not None:
+        metrics, runs, _ = evaluate_campaign(campaign, ests, workers=workers)
+    else:
+        metrics, runs = evaluate_logs(logs, ests)
+    return compare(base, metrics, runs)
+
+
+def cli_regress(args) -> int:
+    ests = args.estimator
+    if args.update:
+        if args.campaign:
+            metrics, runs, name = evaluate_campaign(args.campaign, ests, workers=args.workers, progress=True)
+            source = {"campaign": str(args.campaign), "name": name}
+        else:
+            metrics, runs = evaluate_logs(args.logs, ests)
+            source = {"logs": str(args.logs)}
+        est_names = sorted(metrics["estimator"].unique())
+        old_tol = None
+        if Path(args.baseline).is_file():
+            try:
+                old_tol = load_baseline(args.baseline).tolerances
+            except GateError:
+                old_tol = None
+        b = make_baseline(metrics, runs, est_names, source=source, tolerances=old_tol)
+        save_baseline(b, args.baseline)
+        print(f"wrote baseline {args.baseline}: {len(runs)} runs, estimators {', '.join(est_names)}, "
+              f"{len(b.metrics)} metric rows")
+        return 0
+    base = load_baseline(args.baseline)
+    ests = ests or list(base.estimators)
+    if args.campaign:
+        metrics, runs, _ = evaluate_campaign(args.campaign, ests, workers=args.workers, progress=True)
+    else:
+        metrics, runs = evaluate_logs(args.logs, ests)
+    result = compare(base, metrics, runs)
+    print(result.format())
+    return 0 if result.passed else 1
