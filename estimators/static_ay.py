@@ -1,0 +1,63 @@
+"""Baseline: LLT from the trailer's lateral acceleration alone (``shared/docs/estimators.md``, baselines).
+
+LLT_A = LLT_B = 2 h_cg a_y / (T g), with a_y the trailer IMU's lateral specific force in the trailer
+body frame (sample field ``ay_trailer_imu_mps2``) and h_cg, T, g of Table 2. This is what production
+roll-stability systems do in effect: a lateral-acceleration threshold scaled by the static stability
+factor T/(2 h_cg).
+
+Because a_y is measured in the rolled body frame, a_y = A_y cos φ + g sin φ ≈ A_y + g φ (eq. 23), the
+formula already contains a roll term: 2 h_cg a_y/(T g) ≈ (2/T)(h_cg A_y/g + h_cg φ), which is eq. 16's
+roll-compliant steady state with the unsprung mass rolling with the sprung mass (φ_u = φ_s,
+h_r + z_r ≈ h_cg). So no separate roll model is added.
+
+Sign (conventions.md): a left turn gives a_y > 0 and LLT > 0. The same value is reported for LLT_A and
+LLT_B (the tractor has no lateral accelerometer in the sample).
+
+Optional low-pass: a first-order filter with time constant ``tau_s`` (default 0 = none), discretised
+exactly for the sample period (y += (1 − e^(−Δt/τ)) (u − y)), starting from the first sample's value.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+from ._sample import read_field
+from .base import Estimate, Estimator, register
+from .nominal import NominalParams
+
+__all__ = ["static_llt", "StaticAy"]
+
+
+def static_llt(ay_mps2: float, p: NominalParams) -> float:
+    """LLT = 2 h_cg a_y / (T g): the rigid-vehicle roll-plane moment balance with body-frame a_y."""
+    return 2.0 * p.cg_height_m * ay_mps2 / (p.track_m * p.g_mps2)
+
+
+@register
+class StaticAy(Estimator):
+    """LLT_A = LLT_B = 2 h_cg a_y / (T g) from the trailer IMU; optionally low-passed (``tau_s`` > 0).
+
+    A ``nan`` a_y gives ``nan``, not valid, and leaves the filter state alone. No variance.
+    """
+
+    name = "static_ay"
+    signals = ("llt_a", "llt_b")
+
+    def __init__(self, params: NominalParams | None = None, dt_s: float = 0.1, tau_s: float = 0.0) -> None:
+        super().__init__(params, dt_s)
+        if isinstance(tau_s, bool) or not isinstance(tau_s, (int, float)) or not math.isfinite(tau_s) or tau_s < 0:
+            raise ValueError(f"StaticAy: tau_s must be a finite number >= 0, got {tau_s!r}")
+        self.tau_s = float(tau_s)
+        self._alpha = 1.0 if self.tau_s == 0.0 else 1.0 - math.exp(-self.dt_s / self.tau_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._y: float | None = None
+
+    def step(self, sample: Mapping[str, float]) -> Estimate:
+        u = static_llt(read_field(sample, "ay_trailer_imu_mps2", self.name), self.params)
+        if not math.isfinite(u):
+            return Estimate()
+        self._y = u if self._y is None else self._y + self._alpha * (u - self._y)
+        return Estimate(llt_a=self._y, llt_b=self._y, llt_a_valid=True, llt_b_valid=True)
