@@ -94,6 +94,10 @@ __all__ = [
     "ARROW_M_PER_N",
     "TYRE_FORCE_RATE_HZ",
     "body_shapes",
+    "Shape",
+    "LAYOUT_FILE",
+    "load_layout",
+    "layout_topics",
 ]
 
 FORMAT_VERSION = "1"
@@ -577,6 +581,44 @@ def write_run_log(result: RunResult, vehicle: VehicleParams, stream: BinaryIO) -
     writer.add_attachment(create_time=0, log_time=0, name="summary.json", media_type="application/json",
                           data=summary_json.encode())
     writer.finish()
+
+
+# --------------------------------------------------------------------------------------------------
+# The Foxglove layout shipped with the package
+# --------------------------------------------------------------------------------------------------
+LAYOUT_FILE = "foxglove_layout.json"
+"""Package data of ``testbed``: import it in Foxglove (Layouts -> Import from file) to view a run log."""
+
+
+def load_layout() -> dict:
+    """The shipped Foxglove layout (export format: ``configById``, ``layout``, ``globalVariables``)."""
+    from importlib.resources import files
+
+    return json.loads(files("testbed").joinpath(LAYOUT_FILE).read_text(encoding="utf-8"))
+
+
+def layout_topics(layout: Mapping[str, Any]) -> set[str]:
+    """Every topic a layout's panels name: Plot message paths (``/truth.llt_a`` -> ``/truth``), a
+    Raw Messages ``topicPath``, a Log panel's ``topicToRender`` and the 3D panel's ``topics``."""
+    found: set[str] = set()
+
+    def topic_of(message_path: str) -> str:
+        return message_path.split(".", 1)[0].split("{", 1)[0].split("[", 1)[0]
+
+    def walk(node: Any) -> None:
+        if isinstance(node, Mapping):
+            for key, value in node.items():
+                if key in ("value", "topicPath", "topicToRender") and isinstance(value, str) and value.startswith("/"):
+                    found.add(topic_of(value))
+                elif key == "topics" and isinstance(value, Mapping):
+                    found.update(k for k in value if k.startswith("/"))
+                walk(value)
+        elif isinstance(node, list):
+            for item in node:
+                walk(item)
+
+    walk(layout.get("configById", {}))
+    return found
 
 
 # --------------------------------------------------------------------------------------------------

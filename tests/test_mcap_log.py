@@ -1,0 +1,318 @@
+"""MCAP run log: round trip, determinism, what Foxglove needs, damaged files, the shipped layout."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _synthetic_run import TOY_B_SPEC, TOY_SPEC, synthetic_result  # noqa: E402
+
+from estimators.base import SAMPLE_FIELDS  # noqa: E402
+from testbed.config import DEFAULT_ESTIMATORS  # noqa: E402
+from testbed.mcap_log import (ARROW_M_PER_N, ESTIMATE_FIELDS, ESTIMATOR_INPUT_FIELDS, TOPICS,  # noqa: E402
+                              TYRE_FORCE_RATE_HZ, LogError, body_shapes, error_topic, estimate_topic,
+                              layout_topics, load_layout, read_run_log, write_run_log)
+from testbed.params import WHEEL_NAMES, default_vehicle  # noqa: E402
+
+VEHICLE = default_vehicle("full")
+
+
+@pytest.fixture(scope="module")
+def result():
+    return synthetic_result(3.0, estimators=(TOY_SPEC, TOY_B_SPEC))
+
+
+@pytest.fixture(scope="module")
+def log_bytes(result):
+    buf = io.BytesIO()
+    write_run_log(result, VEHICLE, buf)
+    return buf.getvalue()
+
+
+def _messages(data: bytes):
+    reader = make_reader(io.BytesIO(data), decoder_factories=[DecoderFactory()])
+    return list(reader.iter_decoded_messages())
+
+
+def _bits(df: pd.DataFrame) -> np.ndarray:
+    return np.ascontiguousarray(df.to_numpy(dtype=np.float64)).view(np.uint64)
+
+
+def _rotate(q, v):
+    """Rotate vector v by quaternion q = (x, y, z, w)."""
+    u, w = np.asarray(q[:3], float), float(q[3])
+    t = 2.0 * np.cross(u, v)
+    return np.asarray(v, float) + w * t + np.cross(u, t)
+
+
+# --------------------------------------------------------------------------------------------------
+def test_round_trip_is_bit_exact(result, log_bytes):
+    logged = read_run_log(io.BytesIO(log_bytes))
+    expected = result.samples[list(ESTIMATOR_INPUT_FIELDS)]
+    assert list(logged.samples.columns) == list(ESTIMATOR_INPUT_FIELDS)
+    assert (logged.samples.dtypes == np.float64).all()
+    # bit for bit, so -0.0, the subnormal and the NaN planted by the fixture survive too
+    np.testing.assert_array_equal(_bits(logged.samples), _bits(expected))
+    assert np.signbit(logged.samples.loc[1, "ax_trailer_imu_mps2"])
+    assert math.isnan(logged.samples.loc[3, "roll_rate_trailer_radps"])
+
+    assert list(logged.estimates) == list(result.estimates)
+    for name, est in result.estimates.items():
+        pd.testing.assert_frame_equal(logged.estimates[name], est[list(ESTIMATE_FIELDS)], check_exact=True)
+    assert logged.config == result.config
+    assert logged.events == result.events  # times are multiples of 1 ns here, so exact
+    assert logged.summary == json.loads(json.dumps(result.summary, default=int))
+
+
+def test_rerun_writes_a_byte_identical_file(log_bytes):
+    again = io.BytesIO()
+    write_run_log(synthetic_result(3.0, estimators=(TOY_SPEC, TOY_B_SPEC)), VEHICLE, again)
+    assert again.getvalue() == log_bytes
+
+
+def test_topics_schemas_and_simulated_timestamps(result, log_bytes):
+    reader = make_reader(io.BytesIO(log_bytes))
+    summary = reader.get_summary()
+    schema_of = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+    names = list(result.estimates)
+    assert set(schema_of) == {*TOPICS, *map(estimate_topic, names), *map(error_topic, names)}
+    # Foxglove recognises its well-known types by schema name (ecosystem.md)
+    assert schema_of["/scene"] == schema_of["/tyre_forces"] == "foxglove.SceneUpdate"
+    assert schema_of["/tf"] == "foxglove.FrameTransforms"
+    assert schema_of["/events"] == "foxglove.Log"
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    n_out, n_est = len(result.timeseries), len(result.samples)
+    assert counts["/tf"] == counts["/truth"] == counts["/sensors"] == counts["/driver"] == n_out
+    assert counts["/tyre_forces"] == n_out // round(result.config.output_rate_hz / TYRE_FORCE_RATE_HZ)
+    assert counts["/estimator_input"] == counts[estimate_topic("toy")] == counts[error_topic("toy")] == n_est
+    assert counts["/scene"] == 1 and counts["/events"] == len(result.events)
+
+    last = -1
+    for _, channel, message, decoded in _messages(log_bytes):
+        assert message.log_time == message.publish_time >= last  # simulated ns, in log-time order
+        last = message.log_time
+        stamps = []
+        if hasattr(decoded, "timestamp"):
+            stamps.append(decoded.timestamp)
+        for item in list(getattr(decoded, "transforms", [])) + list(getattr(decoded, "entities", [])):
+            stamps.append(item.timestamp)
+        assert stamps, channel.topic
+        for st in stamps:
+            assert st.seconds * 1_000_000_000 + st.nanos == message.log_time, channel.topic
+        if channel.topic in ("/truth", "/sensors", "/estimator_input"):
+            # time_s of the row, to 0.5 ns (the rounding to integer ns)
+            assert abs(decoded.time_s * 1e9 - message.log_time) <= 0.5
+    assert last == round(result.timeseries["time_s"].iloc[-1] * 1e9)
+
+
+def test_flat_topics_carry_the_documented_fields(result, log_bytes):
+    first = {}
+    for _, channel, message, decoded in _messages(log_bytes):
+        first.setdefault(channel.topic, decoded)
+    truth = first["/truth"]
+    ts0 = result.timeseries.iloc[0]
+    for field, column in (("llt_a", "llt_a_true"), ("llt_b", "llt_b_true"), ("roll_trailer_rad", "roll_trailer_rad"),
+                          ("articulation_rad", "articulation_rad"), ("ay_trailer_mps2", "ay_trailer_mps2"),
+                          ("speed_mps", "speed_mps"), *((f"fz_{w}_n", f"fz_{w}_n") for w in WHEEL_NAMES)):
+        assert getattr(truth, field) == ts0[column], field
+    for field in SAMPLE_FIELDS:
+        assert getattr(first["/sensors"], field) == ts0[field], field
+    for field in ("steer_rad", "drive_torque_nm", "path_error_m"):
+        assert getattr(first["/driver"], field) == ts0[field]
+    # same field names on truth, estimate and error topics, so a Plot overlays them
+    for name in result.estimates:
+        assert {"llt_a", "llt_b"} <= {f.name for f in first[estimate_topic(name)].DESCRIPTOR.fields}
+        assert {"llt_a", "llt_b"} <= {f.name for f in first[error_topic(name)].DESCRIPTOR.fields}
+
+
+def test_error_topics_are_estimate_minus_truth(result, log_bytes):
+    errs = [d for _, ch, _, d in _messages(log_bytes) if ch.topic == error_topic("toy")]
+    est, smp = result.estimates["toy"], result.samples
+    for s in ("llt_a", "llt_b"):
+        got = np.array([getattr(e, s) for e in errs])
+        np.testing.assert_array_equal(got, est[s].to_numpy() - smp[f"{s}_true"].to_numpy())  # same float ops
+
+
+def test_scene_is_visible_and_sized_from_the_vehicle(log_bytes):
+    scene = next(d for _, ch, _, d in _messages(log_bytes) if ch.topic == "/scene")
+    ents = {e.id: e for e in scene.entities}
+    assert set(ents) == {"tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES)}
+    for e in ents.values():
+        assert e.frame_locked and e.frame_id == e.id
+        for prim in [*e.cubes, *e.cylinders]:
+            assert prim.color.a > 0  # alpha defaults to 0 = invisible
+        for cyl in e.cylinders:
+            assert cyl.bottom_scale == cyl.top_scale == 1.0  # default 0 = invisible
+    box = ents["trailer"].cubes[0].size
+    t = VEHICLE.trailer
+    assert (box.x, box.y, box.z) == (t.length_m, t.width_m, t.body_height_m)
+    # the trailer box's nose is kingpin_setback ahead of the kingpin, in the frame at the c.g.
+    c = ents["trailer"].cubes[0].pose.position
+    assert c.x + box.x / 2 == pytest.approx(VEHICLE.fifth_wheel.x_m + t.kingpin_setback_m - VEHICLE.trailer_cg_x_m,
+                                            abs=1e-12)
+    wheel = ents["wheel_drive1_l"].cylinders[0]
+    o = wheel.pose.orientation
+    axis = _rotate((o.x, o.y, o.z, o.w), [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(np.abs(axis), [0, 1, 0], atol=1e-12)  # cylinder axis along the axle
+    tyre, axle = VEHICLE.tractor.drive1.tyre, VEHICLE.tractor.drive1
+    assert wheel.size.x == 2 * tyre.unloaded_radius_m
+    assert wheel.size.z == pytest.approx(tyre.width_m + axle.dual_spacing_m)
+    assert set(body_shapes(VEHICLE)) >= {"tractor", "trailer"}
+
+
+def test_tf_reproduces_the_poses(result, log_bytes):
+    tfs = [d for _, ch, _, d in _messages(log_bytes) if ch.topic == "/tf"]
+    row = 17
+    p = result.poses.iloc[row]
+    got = {t.child_frame_id: t for t in tfs[row].transforms}
+    assert set(got) == {"tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES)}
+    for link, tf in got.items():
+        assert tf.parent_frame_id == "world"
+        assert (tf.translation.x, tf.translation.y, tf.translation.z) == (p[f"{link}_x"], p[f"{link}_y"], p[f"{link}_z"])
+        assert (tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w) == (
+            p[f"{link}_qx"], p[f"{link}_qy"], p[f"{link}_qz"], p[f"{link}_qw"])
+
+
+def test_tyre_force_arrows_stand_on_the_contact_points(result, log_bytes):
+    updates = [d for _, ch, _, d in _messages(log_bytes) if ch.topic == "/tyre_forces"]
+    stride = round(result.config.output_rate_hz / TYRE_FORCE_RATE_HZ)
+    k = 5
+    row = k * stride
+    p, ts = result.poses.iloc[row], result.timeseries.iloc[row]
+    arrows = {e.id: e for e in updates[k].entities}
+    assert len(arrows) == len(WHEEL_NAMES)
+    for w in WHEEL_NAMES:
+        e = arrows[f"fz_{w}"]
+        body = "trailer" if w.startswith("trailer") else "tractor"
+        assert e.frame_id == body and e.frame_locked
+        a = e.arrows[0]
+        assert a.color.a > 0
+        # total length is F_z x 1 m / 50 kN (every load here is far above the 0.05 m minimum head)
+        assert a.shaft_length + a.head_length == pytest.approx(ts[f"fz_{w}_n"] * ARROW_M_PER_N, rel=1e-12)
+        # back in the world: the arrow starts at the wheel centre less its radius and points up.
+        # Tolerance 1e-9 m: two quaternion rotations of ~ 100 m vectors in double precision.
+        q_body = [p[f"{body}_q{c}"] for c in "xyzw"]
+        start = np.array([p[f"{body}_{c}"] for c in "xyz"]) + _rotate(q_body, [a.pose.position.x, a.pose.position.y,
+                                                                               a.pose.position.z])
+        r = VEHICLE.tractor.steer.tyre.unloaded_radius_m
+        np.testing.assert_allclose(start, [p[f"wheel_{w}_x"], p[f"wheel_{w}_y"], p[f"wheel_{w}_z"] - r], atol=1e-9)
+        o = a.pose.orientation
+        direction = _rotate(q_body, _rotate((o.x, o.y, o.z, o.w), [1.0, 0.0, 0.0]))
+        np.testing.assert_allclose(direction, [0, 0, 1], atol=1e-12)
+
+
+def test_metadata_and_attachments(result, log_bytes):
+    reader = make_reader(io.BytesIO(log_bytes))
+    meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert json.loads(meta["run"]["config"]) == result.config.to_dict()
+    assert meta["run"]["run_id"] == result.config.run_id
+    att = {a.name: a for a in reader.iter_attachments()}
+    assert json.loads(att["config.json"].data) == result.config.to_dict()
+    assert json.loads(att["summary.json"].data)["max_abs_llt_b_true"] == result.summary["max_abs_llt_b_true"]
+    assert att["summary.json"].media_type == "application/json"
+
+
+def test_a_fifteen_second_log_is_small():
+    buf = io.BytesIO()
+    write_run_log(synthetic_result(15.0), VEHICLE, buf)
+    # ~ 1 MiB measured (noisy synthetic sensors compress worst); the brief's budget is "a few MiB"
+    assert len(buf.getvalue()) < 2 * 1024 * 1024
+
+
+# --------------------------------------------------------------------------------------------------
+# Damaged files and bad input
+# --------------------------------------------------------------------------------------------------
+def _assert_one_line_naming(exc_info, path):
+    msg = str(exc_info.value)
+    assert "\n" not in msg and str(path) in msg
+
+
+@pytest.mark.parametrize("cut", [0.5, 0.99])
+def test_truncated_file_raises_log_error(tmp_path, log_bytes, cut):
+    path = tmp_path / "truncated.mcap"
+    path.write_bytes(log_bytes[: int(len(log_bytes) * cut)])
+    with pytest.raises(LogError) as ei:
+        read_run_log(path)
+    _assert_one_line_naming(ei, path)
+
+
+def test_corrupt_chunk_raises_log_error(tmp_path, log_bytes):
+    data = bytearray(log_bytes)
+    data[len(data) // 3] ^= 0xFF  # inside the first chunk's compressed data: zstd or CRC fails
+    path = tmp_path / "corrupt.mcap"
+    path.write_bytes(bytes(data))
+    with pytest.raises(LogError) as ei:
+        read_run_log(path)
+    _assert_one_line_naming(ei, path)
+
+
+@pytest.mark.parametrize("content", [b"", b"not an mcap file\n" * 10])
+def test_non_mcap_file_raises_log_error(tmp_path, content):
+    path = tmp_path / "x.mcap"
+    path.write_bytes(content)
+    with pytest.raises(LogError) as ei:
+        read_run_log(path)
+    _assert_one_line_naming(ei, path)
+
+
+def test_missing_file_raises_log_error(tmp_path):
+    with pytest.raises(LogError) as ei:
+        read_run_log(tmp_path / "nope.mcap")
+    _assert_one_line_naming(ei, tmp_path / "nope.mcap")
+
+
+def test_missing_column_names_it_and_writes_nothing(result):
+    bad = synthetic_result(1.0)
+    bad.timeseries = bad.timeseries.drop(columns=["fz_trailer2_r_n"])
+    buf = io.BytesIO()
+    with pytest.raises(ValueError, match="fz_trailer2_r_n"):
+        write_run_log(bad, VEHICLE, buf)
+    assert buf.getvalue() == b""
+
+
+# --------------------------------------------------------------------------------------------------
+# The Foxglove layout
+# --------------------------------------------------------------------------------------------------
+def test_layout_topics_exist_in_a_log_of_the_built_in_estimators():
+    res = synthetic_result(1.0)
+    toy = res.estimates.pop("toy")
+    res.estimates = {name: toy for name in DEFAULT_ESTIMATORS}
+    buf = io.BytesIO()
+    write_run_log(res, VEHICLE, buf)
+    buf.seek(0)
+    topics = {ch.topic for ch in make_reader(buf).get_summary().channels.values()}
+    layout = load_layout()
+    named = layout_topics(layout)
+    assert named and named <= topics, sorted(named - topics)
+    # what the brief asks the layout to show
+    for name in DEFAULT_ESTIMATORS:
+        assert estimate_topic(name) in named
+    assert {"/truth", "/events", "/scene", "/tyre_forces"} <= named
+
+
+def test_layout_is_a_complete_foxglove_export():
+    layout = load_layout()
+    assert {"configById", "layout", "globalVariables"} <= set(layout)
+    panels = set(layout["configById"])
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)  # every panel placed, none dangling
+    three_d = [v for k, v in layout["configById"].items() if k.startswith("3D!")]
+    assert three_d and three_d[0]["followTf"] == "tractor"
+    paths = [p["value"] for k, v in layout["configById"].items() if k.startswith("Plot!") for p in v["paths"]]
+    for sig in ("llt_a", "llt_b"):
+        assert f"/truth.{sig}" in paths
+        assert all(f"/estimates/{n}.{sig}" in paths for n in DEFAULT_ESTIMATORS)
+    assert "/truth.roll_trailer_rad" in paths and "/truth.ay_trailer_mps2" in paths
