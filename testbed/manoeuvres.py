@@ -1,0 +1,460 @@
+"""Manoeuvres as data: reference paths for the path-following driver, and their registry.
+
+A manoeuvre is a planar reference path in the world frame (``shared/docs/conventions.md``: x forward,
+y left, z up), driven at a constant speed. Every path starts at the world origin heading +x at arc length
+s = 0 (t = 0 of the recorded run); before it, a straight along −x long enough for ``settle_s`` at speed
+plus 50 m (the settling phase, negative s); after it, enough path for ``duration_s`` at speed plus a
+100 m margin. Curvature is positive for a LEFT turn.
+
+Registry ``MANOEUVRES``: name → ``ManoeuvreSpec(builder, defaults, doc)``. The free parameters and their
+defaults, ranges and sources (``shared/docs/manoeuvres.md``):
+
+| name | parameter | default | range | source / note |
+| --- | --- | --- | --- | --- |
+| spiral | rate_g_per_s | 0.025 | (0, 1] | 0.02-0.03 g/s nears a loaded trailer's threshold in 15 s |
+| spiral | lead_in_s | 1.0 | [0, 60] | straight at speed before the curvature starts to grow |
+| spiral | max_ay_g | 0.6 | (0, 1.5] | curvature cap: constant radius once v²κ reaches it |
+| dlc | start_s | 2.0 | [0, 60] | straight at speed before the entry lane (ISO 3888-1) |
+| dlc | offset_m | 3.5 | (0, 10] | centre-line offset of the offset lane, to the LEFT |
+| dlc | length_scale | 1.0 | [0.5, 5] | stretches every section (1 = the standard) |
+| iso3888_2 | start_s, length_scale | 2.0, 1.0 | | as dlc |
+| iso3888_2 | offset_m | 4.345 | (0, 10] | lanes 1 and 3 1 m apart: b1/2 + 1 + b3/2 (see below) |
+| nato_dlc | start_s, offset_m, length_scale | 2.0, 3.5, 1.0 | | 3.5 m offset assumed as ISO 3888-1 |
+| sine_lane_change | amplitude_g, frequency_hz, start_s | 0.15, 0.4, 2.0 | | ISO 14791 / SAE J2179 |
+
+Lane changes (ISO 3888-1 for W = 2.59 m: 15 m entry, 30 m transition, 25 m offset lane, 25 m
+transition, 15 + 15 m exit lane) are a centre line y(x): straight in each lane, and in each transition the
+quintic smooth step y = Δy (10u³ − 15u⁴ + 6u⁵), u = (x − x0)/L, which has zero slope *and* zero
+curvature at both ends, so the curvature (hence the steering) is continuous through the whole
+manoeuvre. (A half cosine has a curvature jump at each end.) The peak curvature of a transition is
+5.77 Δy / L² (at u = 0.21 and 0.79). Note how severe the standard is for a truck: at 80 km/h the 25 m
+return transition asks for 0.0323 1/m × (22.2 m/s)² ≈ 1.6 g on the centre line; the driver's preview
+cuts it, and runs above ~40 km/h are expected to roll over or leave the lanes (the paper marks rolled
+runs with "R"). ``length_scale`` gives a milder, stretched variant.
+
+ISO 3888-2 (12 / 13.5 / 11 / 12.5 / 12 m): lane widths b1 = 1.1 W + 0.25 = 3.099 m, b3 = W + 1 = 3.59 m,
+the near edge of lane 3 1 m to the left of the far edge of lane 1, so the centre offset is
+b1/2 + 1 + b3/2 = 4.345 m. The NATO AVTP 03-160 lane change (15 / 28.6 / 25 / 28.6 / 15 m) does not
+state an offset in ``manoeuvres.md``; 3.5 m, as ISO 3888-1, is assumed.
+
+The single sine lane change (ISO 14791) is the path y(x) that a vehicle at speed v would trace with the
+lateral acceleration A sin(2πf t) for one period: y(t) = A/(2πf) · [t − sin(2πf t)/(2πf)], x = v t,
+final offset A/(2πf²) (1.464 m at 0.15 g, 0.4 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Callable, Mapping, NamedTuple
+
+import numpy as np
+
+from .config import ConfigError
+from .params import G_MPS2
+
+__all__ = [
+    "ManoeuvreError",
+    "Path",
+    "ManoeuvreSpec",
+    "MANOEUVRES",
+    "build_path",
+    "SAMPLE_SPACING_M",
+    "VEHICLE_WIDTH_M",
+]
+
+SAMPLE_SPACING_M = 0.1
+"""Nominal spacing of path samples in x (lane changes) or s (spiral); ≤ 0.25 m in s everywhere."""
+VEHICLE_WIDTH_M = 2.59
+"""W of the lane-change standards: the 53 ft van's width (vehicle-data.md)."""
+_BACK_MARGIN_M = 50.0
+_FORWARD_MARGIN_M = 100.0
+
+
+class ManoeuvreError(ConfigError):
+    """An unknown manoeuvre, an unknown parameter or a value out of its range. The message names it."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Path
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Path:
+    """A planar reference path sampled along its arc length.
+
+    Arrays of shape (N,): ``s_m`` strictly increasing (spacing ≤ 0.25 m), ``x_m``, ``y_m`` (world, m),
+    ``heading_rad`` (of the tangent, from +x, left positive, continuous: not wrapped),
+    ``curvature_per_m`` (positive turning left). ``phases``: (s_m, label) where each phase starts, in
+    order. ``params``: the resolved manoeuvre parameters. ``name``: the manoeuvre.
+
+    Outside [s_min, s_max] the path continues straight along its end tangent.
+    """
+
+    name: str
+    s_m: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    curvature_per_m: np.ndarray
+    phases: tuple[tuple[float, str], ...]
+    params: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        arrays = [np.ascontiguousarray(getattr(self, k), dtype=float)
+                  for k in ("s_m", "x_m", "y_m", "heading_rad", "curvature_per_m")]
+        n = arrays[0].shape
+        for k, a in zip(("s_m", "x_m", "y_m", "heading_rad", "curvature_per_m"), arrays):
+            if a.ndim != 1 or a.shape != n:
+                raise ManoeuvreError(f"Path.{k} must be a 1-D array of the length of s_m, got shape {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ManoeuvreError(f"Path.{k} has non-finite values")
+            a.setflags(write=False)
+            object.__setattr__(self, k, a)
+        if n[0] < 2 or np.any(np.diff(self.s_m) <= 0):
+            raise ManoeuvreError("Path.s_m must be strictly increasing with at least two samples")
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "phases", tuple((float(s), str(lab)) for s, lab in self.phases))
+
+    # --- queries -----------------------------------------------------------------------------------
+    @property
+    def s_min_m(self) -> float:
+        return float(self.s_m[0])
+
+    @property
+    def s_max_m(self) -> float:
+        return float(self.s_m[-1])
+
+    def _interp(self, arr: np.ndarray, s_m):
+        return np.interp(s_m, self.s_m, arr)
+
+    def point_at(self, s_m):
+        """World position (x, y) at arc length ``s_m`` (scalar → shape (2,), array (k,) → (k, 2)).
+
+        Linear between samples (error ≤ κ Δs²/8 ≈ 6e-5 m at κ = 0.05 1/m); straight beyond the ends.
+        """
+        s = np.asarray(s_m, dtype=float)
+        x = self._interp(self.x_m, s)
+        y = self._interp(self.y_m, s)
+        for end, i in ((s < self.s_m[0], 0), (s > self.s_m[-1], -1)):
+            if np.any(end):
+                ds = s - self.s_m[i]
+                x = np.where(end, self.x_m[i] + ds * math.cos(self.heading_rad[i]), x)
+                y = np.where(end, self.y_m[i] + ds * math.sin(self.heading_rad[i]), y)
+        return np.stack([x, y], axis=-1)
+
+    def heading_at(self, s_m):
+        """Tangent heading (rad) at ``s_m``, linear between samples, constant beyond the ends."""
+        return self._interp(self.heading_rad, np.asarray(s_m, dtype=float))
+
+    def curvature_at(self, s_m):
+        """Curvature (1/m, left positive) at ``s_m``; zero beyond the ends (straight continuation)."""
+        s = np.asarray(s_m, dtype=float)
+        k = self._interp(self.curvature_per_m, s)
+        return np.where((s < self.s_m[0]) | (s > self.s_m[-1]), 0.0, k)
+
+    def phase_at(self, s_m: float) -> str:
+        """Label of the phase that contains arc length ``s_m``."""
+        label = self.phases[0][1] if self.phases else ""
+        for s0, lab in self.phases:
+            if s_m >= s0:
+                label = lab
+        return label
+
+    def project(self, p_xy, s_hint_m: float | None = None, window_m: float = 20.0) -> tuple[float, float]:
+        """Nearest point of the path to ``p_xy`` (shape (2,), world): (s_m, lateral_error_m).
+
+        The lateral error is positive when the point is LEFT of the path (of its tangent direction).
+        With ``s_hint_m`` only the samples within ``window_m`` of the hint are searched: a spiral that
+        closes on itself has several near points, and a driver must keep to the current lap.
+        Points beyond the ends project onto the straight continuation.
+        """
+        p = np.asarray(p_xy, dtype=float)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"p_xy must be a finite (x, y) pair, got {p_xy!r}")
+        if s_hint_m is None:
+            lo, hi = 0, len(self.s_m)
+        else:
+            if not math.isfinite(s_hint_m):
+                raise ValueError(f"s_hint_m must be finite, got {s_hint_m!r}")
+            lo = int(np.searchsorted(self.s_m, s_hint_m - window_m, side="left"))
+            hi = int(np.searchsorted(self.s_m, s_hint_m + window_m, side="right"))
+            lo, hi = max(0, min(lo, len(self.s_m) - 2)), max(min(hi, len(self.s_m)), lo + 2)
+        xs, ys = self.x_m[lo:hi], self.y_m[lo:hi]
+        i = lo + int(np.argmin((xs - p[0]) ** 2 + (ys - p[1]) ** 2))
+        best = None
+        # The nearest sample's two segments; the first and last are extended as straight lines.
+        for j in (i - 1, i):
+            if j < 0 or j + 1 >= len(self.s_m):
+                continue
+            a = np.array([self.x_m[j], self.y_m[j]])
+            b = np.array([self.x_m[j + 1], self.y_m[j + 1]])
+            d = b - a
+            seg = float(np.hypot(d[0], d[1]))
+            t = float(np.dot(p - a, d) / (seg * seg))
+            t_lo = -math.inf if j == 0 else 0.0
+            t_hi = math.inf if j + 2 == len(self.s_m) else 1.0
+            t = min(max(t, t_lo), t_hi)
+            q = a + t * d
+            r = p - q
+            dist = float(np.hypot(r[0], r[1]))
+            if best is None or dist < best[0]:
+                lat = float((d[0] * r[1] - d[1] * r[0]) / seg)
+                s = float(self.s_m[j] + t * (self.s_m[j + 1] - self.s_m[j]))
+                best = (dist, s, lat)
+        return best[1], best[2]
+
+
+# --------------------------------------------------------------------------------------------------
+# Registry
+# --------------------------------------------------------------------------------------------------
+class ManoeuvreSpec(NamedTuple):
+    """A registered manoeuvre: ``builder(speed_mps, length_m, params) -> forward geometry``, its default
+    parameters and a one-paragraph description with sources."""
+
+    builder: Callable[[float, float, Mapping[str, float]], "_Forward"]
+    defaults: Mapping[str, float]
+    doc: str
+
+
+class _Forward(NamedTuple):
+    """The s ≥ 0 part of a path, starting at the origin heading +x."""
+
+    s_m: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    curvature_per_m: np.ndarray
+    phases: list[tuple[float, str]]
+
+
+# parameter ranges: name -> (lo, hi, lo_open)
+_RANGES: dict[str, dict[str, tuple[float, float, bool]]] = {}
+
+
+def _register(name: str, defaults: dict[str, float], ranges: dict[str, tuple[float, float, bool]], doc: str):
+    def deco(fn):
+        _SPECS[name] = ManoeuvreSpec(fn, MappingProxyType(dict(defaults)), doc)
+        _RANGES[name] = ranges
+        return fn
+    return deco
+
+
+_SPECS: dict[str, ManoeuvreSpec] = {}
+MANOEUVRES: Mapping[str, ManoeuvreSpec] = MappingProxyType(_SPECS)
+"""Registered manoeuvres by name (read-only view)."""
+
+
+def _resolve_params(name: str, params: Mapping[str, float] | None) -> dict[str, float]:
+    spec = MANOEUVRES[name]
+    out = dict(spec.defaults)
+    if params is None:
+        return out
+    if not isinstance(params, Mapping):
+        raise ManoeuvreError(f"manoeuvre parameters must be a mapping of name to number, got {params!r}")
+    for k, v in params.items():
+        if k not in spec.defaults:
+            raise ManoeuvreError(f"unknown parameter {k!r} for manoeuvre {name!r}; known: "
+                                 f"{', '.join(sorted(spec.defaults))}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ManoeuvreError(f"manoeuvre {name!r} parameter {k} must be a finite number, got {v!r}")
+        lo, hi, lo_open = _RANGES[name][k]
+        if v < lo or v > hi or (lo_open and v == lo):
+            raise ManoeuvreError(f"manoeuvre {name!r} parameter {k} must be in {'(' if lo_open else '['}"
+                                 f"{lo}, {hi}], got {v!r}")
+        out[k] = float(v)
+    return out
+
+
+def build_path(name: str, speed_mps: float, duration_s: float, settle_s: float,
+               params: Mapping[str, float] | None = None) -> Path:
+    """The reference path of manoeuvre ``name`` at ``speed_mps`` (see the module docstring).
+
+    Covers s from −(settle_s · v + 50 m) to at least duration_s · v + 100 m (more if the manoeuvre's
+    own geometry is longer). ``params`` override the registry defaults; unknown names and values out of
+    range raise ``ManoeuvreError`` naming them.
+    """
+    if name not in MANOEUVRES:
+        raise ManoeuvreError(f"unknown manoeuvre {name!r}; known: {', '.join(MANOEUVRES)}")
+    for k, v, lo in (("speed_mps", speed_mps, 0.0), ("duration_s", duration_s, 0.0), ("settle_s", settle_s, 0.0)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ManoeuvreError(f"{k} must be a finite number, got {v!r}")
+    if not speed_mps > 0:
+        raise ManoeuvreError(f"speed_mps must be positive, got {speed_mps!r}")
+    if duration_s < 0 or settle_s < 0:
+        raise ManoeuvreError(f"duration_s and settle_s must be >= 0, got {duration_s!r}, {settle_s!r}")
+    p = _resolve_params(name, params)
+    fwd = MANOEUVRES[name].builder(float(speed_mps), duration_s * speed_mps + _FORWARD_MARGIN_M, p)
+    back = settle_s * speed_mps + _BACK_MARGIN_M
+    n_back = max(2, int(math.ceil(back / SAMPLE_SPACING_M)))
+    s_back = np.linspace(-n_back * SAMPLE_SPACING_M, 0.0, n_back + 1)[:-1]
+    z = np.zeros_like(s_back)
+    phases = [(float(s_back[0]), "settle")] + list(fwd.phases)
+    return Path(
+        name=name,
+        s_m=np.concatenate([s_back, fwd.s_m]),
+        x_m=np.concatenate([s_back, fwd.x_m]),
+        y_m=np.concatenate([z, fwd.y_m]),
+        heading_rad=np.concatenate([z, fwd.heading_rad]),
+        curvature_per_m=np.concatenate([z, fwd.curvature_per_m]),
+        phases=tuple(phases),
+        params=p,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Builders
+# --------------------------------------------------------------------------------------------------
+def _integrate_heading(s: np.ndarray, heading_fn: Callable[[np.ndarray], np.ndarray]):
+    """x(s), y(s) from a heading θ(s) given in closed form: 3-point Gauss-Legendre per interval."""
+    ds = np.diff(s)
+    mid = 0.5 * (s[:-1] + s[1:])
+    gx = np.zeros_like(mid)
+    gy = np.zeros_like(mid)
+    for node, w in ((-math.sqrt(0.6), 5 / 9), (0.0, 8 / 9), (math.sqrt(0.6), 5 / 9)):
+        th = heading_fn(mid + 0.5 * node * ds)
+        gx += w * np.cos(th)
+        gy += w * np.sin(th)
+    x = np.concatenate([[0.0], np.cumsum(0.5 * ds * gx)])
+    y = np.concatenate([[0.0], np.cumsum(0.5 * ds * gy)])
+    return x, y
+
+
+@_register(
+    "spiral",
+    {"rate_g_per_s": 0.025, "lead_in_s": 1.0, "max_ay_g": 0.6},
+    {"rate_g_per_s": (0.0, 1.0, True), "lead_in_s": (0.0, 60.0, False), "max_ay_g": (0.0, 1.5, True)},
+    "Spiral, LEFT: a straight lead-in, then curvature growing linearly with distance, "
+    "κ(s) = (ȧ_y / v³)(s − s0), so the lateral acceleration rises at ȧ_y at constant speed, capped at "
+    "max_ay_g (then a circle). Source: manoeuvres.md (ISO 14792-style slowly increasing a_y).",
+)
+def _spiral(v: float, length_m: float, p: Mapping[str, float]) -> _Forward:
+    s0 = p["lead_in_s"] * v
+    rate = p["rate_g_per_s"] * G_MPS2 / v ** 3            # dκ/ds (1/m²)
+    k_max = p["max_ay_g"] * G_MPS2 / v ** 2
+    s1 = s0 + k_max / rate                                  # where the cap is reached
+    n = max(2, int(math.ceil(length_m / SAMPLE_SPACING_M)))
+    s = np.linspace(0.0, n * SAMPLE_SPACING_M, n + 1)
+
+    def kappa(sv):
+        return np.clip(rate * (sv - s0), 0.0, k_max)
+
+    def heading(sv):
+        # ∫κ: 0 before s0, rate (s − s0)²/2 on the ramp, then linear at the cap
+        ramp = 0.5 * rate * (np.clip(sv, s0, s1) - s0) ** 2
+        return ramp + k_max * np.maximum(sv - s1, 0.0)
+
+    x, y = _integrate_heading(s, heading)
+    phases = [(0.0, "lead-in"), (s0, "spiral")]
+    if s1 < s[-1]:
+        phases.append((s1, "circle"))
+    return _Forward(s, x, y, heading(s), kappa(s), phases)
+
+
+def _smoothstep5(u):
+    """Quintic smooth step and its first two derivatives in u (zero slope and curvature at 0 and 1)."""
+    u = np.clip(u, 0.0, 1.0)
+    f = u ** 3 * (10 - 15 * u + 6 * u ** 2)
+    d1 = 30 * u ** 2 * (1 - u) ** 2
+    d2 = 60 * u * (1 - u) * (1 - 2 * u)
+    return f, d1, d2
+
+
+def _lane_change_path(v: float, length_m: float, sections: list[tuple[str, float]], offsets: list[float],
+                      start_m: float) -> _Forward:
+    """Centre line y(x) through straight lanes joined by quintic transitions.
+
+    ``sections``: (label, length) in order, alternately lanes and transitions, starting with a lane;
+    ``offsets``: lateral position of each lane (one per lane section).
+    """
+    x_edges = [start_m]
+    for _, L in sections:
+        x_edges.append(x_edges[-1] + L)
+    x_end = max(length_m, x_edges[-1] + 1.0)               # x ≤ s, so s covers at least x_end
+    n = max(2, int(math.ceil(x_end / SAMPLE_SPACING_M)))
+    x = np.linspace(0.0, n * SAMPLE_SPACING_M, n + 1)
+    y = np.zeros_like(x)
+    dy = np.zeros_like(x)
+    ddy = np.zeros_like(x)
+    lane_i = 0
+    y_prev = offsets[0]
+    y[:] = offsets[0]
+    for k, (label, L) in enumerate(sections):
+        x0 = x_edges[k]
+        if "transition" in label:
+            y_next = offsets[lane_i + 1]
+            f, d1, d2 = _smoothstep5((x - x0) / L)
+            inside = (x >= x0)
+            y = np.where(inside, y_prev + (y_next - y_prev) * f, y)
+            on = (x >= x0) & (x <= x0 + L)
+            dy = np.where(on, (y_next - y_prev) * d1 / L, dy)
+            ddy = np.where(on, (y_next - y_prev) * d2 / L ** 2, ddy)
+            y_prev = y_next
+            lane_i += 1
+    return _from_y_of_x(x, y, dy, ddy, [(0.0, "lead-in")] + [(x_edges[k], lab) for k, (lab, _) in enumerate(sections)]
+                        + [(x_edges[-1], "run-out")])
+
+
+def _from_y_of_x(x, y, dy, ddy, phases_x) -> _Forward:
+    """A path given as y(x) with y', y'' in closed form: s by arc-length quadrature, heading atan y',
+    curvature y'' / (1 + y'²)^{3/2}. Phase starts given in x are converted to s."""
+    g = np.sqrt(1.0 + dy ** 2)
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(x))])
+    heading = np.arctan(dy)
+    kappa = ddy / g ** 3
+    phases = [(float(np.interp(px, x, s)), lab) for px, lab in phases_x]
+    return _Forward(s, x, y, heading, kappa, phases)
+
+
+_ISO3888_1 = [("entry lane", 15.0), ("transition 1", 30.0), ("offset lane", 25.0), ("transition 2", 25.0),
+              ("exit lane", 30.0)]
+_ISO3888_2 = [("entry lane", 12.0), ("transition 1", 13.5), ("offset lane", 11.0), ("transition 2", 12.5),
+              ("exit lane", 12.0)]
+_NATO = [("entry lane", 15.0), ("transition 1", 28.6), ("offset lane", 25.0), ("transition 2", 28.6),
+         ("exit lane", 15.0)]
+_LC_RANGES = {"start_s": (0.0, 60.0, False), "offset_m": (0.0, 10.0, True), "length_scale": (0.5, 5.0, False)}
+
+
+def _dlc_builder(sections):
+    def build(v: float, length_m: float, p: Mapping[str, float]) -> _Forward:
+        scaled = [(lab, L * p["length_scale"]) for lab, L in sections]
+        return _lane_change_path(v, length_m, scaled, [0.0, p["offset_m"], 0.0], p["start_s"] * v)
+    return build
+
+
+_register("dlc", {"start_s": 2.0, "offset_m": 3.5, "length_scale": 1.0}, _LC_RANGES,
+          "ISO 3888-1 double lane change (W = 2.59 m): 15 m entry lane, 30 m transition, 25 m offset "
+          "lane 3.5 m to the LEFT, 25 m transition, 15 + 15 m exit lane; quintic transitions; start_s "
+          "of straight at speed before the entry lane.")(_dlc_builder(_ISO3888_1))
+_register("iso3888_2", {"start_s": 2.0, "offset_m": 4.345, "length_scale": 1.0}, _LC_RANGES,
+          "ISO 3888-2 obstacle avoidance: 12 / 13.5 / 11 / 12.5 / 12 m; lane 3 1 m left of lane 1, "
+          "centre offset b1/2 + 1 + b3/2 = 4.345 m for W = 2.59 m; quintic transitions.")(_dlc_builder(_ISO3888_2))
+_register("nato_dlc", {"start_s": 2.0, "offset_m": 3.5, "length_scale": 1.0}, _LC_RANGES,
+          "NATO AVTP 03-160 double lane change for heavy trucks: 15 m lane, 28.6 m transition, 25 m "
+          "lane, 28.6 m transition, 15 m lane; offset 3.5 m to the LEFT (assumed, as ISO 3888-1).")(
+    _dlc_builder(_NATO))
+
+
+@_register(
+    "sine_lane_change",
+    {"amplitude_g": 0.15, "frequency_hz": 0.4, "start_s": 2.0},
+    {"amplitude_g": (0.0, 1.0, True), "frequency_hz": (0.05, 5.0, False), "start_s": (0.0, 60.0, False)},
+    "ISO 14791 / SAE J2179 single lane change to the LEFT: one period of lateral acceleration "
+    "A sin(2πf t) at speed, y(t) = A/(2πf) [t − sin(2πf t)/(2πf)], final offset A/(2πf²).",
+)
+def _sine_lane_change(v: float, length_m: float, p: Mapping[str, float]) -> _Forward:
+    a = p["amplitude_g"] * G_MPS2
+    w = 2.0 * math.pi * p["frequency_hz"]
+    x0 = p["start_s"] * v
+    period_m = v / p["frequency_hz"]
+    x_end = max(length_m, x0 + period_m + 1.0)
+    n = max(2, int(math.ceil(x_end / SAMPLE_SPACING_M)))
+    x = np.linspace(0.0, n * SAMPLE_SPACING_M, n + 1)
+    t = np.clip((x - x0) / v, 0.0, 1.0 / p["frequency_hz"])
+    on = (x >= x0) & (x <= x0 + period_m)
+    after = x > x0 + period_m
+    y = a / w * (t - np.sin(w * t) / w)
+    y = np.where(after, a / (w * w) * 2.0 * math.pi, y)     # A/(2πf²) = 2π A / ω²
+    dy = np.where(on, a / w * (1.0 - np.cos(w * t)) / v, 0.0)
+    ddy = np.where(on, a * np.sin(w * t) / v ** 2, 0.0)
+    return _from_y_of_x(x, y, dy, ddy, [(0.0, "lead-in"), (x0, "lane change"), (x0 + period_m, "run-out")])

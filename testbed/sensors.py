@@ -1,0 +1,348 @@
+"""Synthesised sensors: the trailer IMU, the tractor yaw-rate sensor and the ABS wheel speeds.
+
+The simulator hands over the exact kinematic signals at each output sample (``SensorInput``); a
+``SensorModel`` turns them into one sensor sample with exactly the fields of
+``estimators.SAMPLE_FIELDS``. Composition (style.md, "ideal sensors plus noise layers"): the ideal
+measurement first, then, in the ``realistic`` profile, per-run errors, quantisation, noise and latency.
+
+Signs and frames (``shared/docs/conventions.md``):
+- Specific force in the trailer body frame, f = R_W_trailerᵀ (a_W − g_W) with g_W = (0, 0, −9.81):
+  a level trailer at rest reads (0, 0, +9.81). A trailer rolled by φ (right side down, φ > 0) in a
+  steady left turn (A_y > 0) reads a_y = A_y cos φ + g sin φ, a_z = −A_y sin φ + g cos φ (paper eq. 23).
+- Roll rate = trailer body x angular velocity; yaw rate = tractor body z angular velocity (left +).
+- Wheel speeds: spin about the axle, positive rolling forward.
+
+``realistic`` profile: values and sources
+
+| quantity | value | source |
+| --- | --- | --- |
+| accelerometer noise density | 150 µg/√Hz = 1.47e-3 m/s²/√Hz | Bosch SMI230 / BMI088 class automotive MEMS (120-175 µg/√Hz) |
+| accelerometer bias (per run, per axis, σ) | 0.05 m/s² (≈ 5 mg) | automotive MEMS offset after calibration, over temperature (±20-50 mg uncalibrated) |
+| gyroscope noise density | 0.014 °/s/√Hz = 2.44e-4 rad/s/√Hz | Bosch SMG/SMI230 class (0.014-0.02 °/s/√Hz) |
+| gyroscope bias (per run, σ) | 0.2 °/s = 3.49e-3 rad/s | automotive yaw/roll-rate sensors, residual after standstill calibration (±0.5-1 °/s lifetime) |
+| noise bandwidth | output Nyquist, 1/(2 Δt) | the IMU's digital low pass is set to the output rate |
+| ABS tone wheel | 100 teeth, edge-period timing, 1 µs timer | typical truck ABS pole wheels 80-100 teeth (WABCO/Knorr); capture timers µs class |
+| ABS + ESC (wheel speeds, v_ref, tractor yaw rate) latency | 20 ms | CAN cycle 10-20 ms (J1939 EBC2 / wheel-speed messages) plus processing |
+| trailer IMU latency | 10 ms | MEMS digital filter group delay plus bus transfer (5-10 ms) |
+| rolling-radius mismatch (per run, per wheel, σ) | 0.3 % | tyre wear / pressure spread of truck tyres (0.2-0.5 %) |
+
+Noise per sample σ = noise density × √(1 / (2 Δt)). Latency in output samples: round(latency / Δt)
+(0.02 s and 0.01 s are 2 and 1 samples at 100 Hz); the delay line starts filled with the first sample.
+The ABS speed of a wheel is the tooth angle swept between the last tooth edge of the previous sample and
+the last edge of this one, over their (timer-quantised) time difference: the mean speed over an integer
+number of tooth periods. With no new edge it holds the last value, bounded by one tooth over the time
+since the last edge (so it decays to zero at standstill). A wheel whose effective radius is r_0 (1 + ε)
+spins at ω_true/(1 + ε) at the same ground speed: the mismatch scales its reported speed by 1/(1 + ε).
+``v_ref`` in ``realistic`` is what an ABS computes from its non-driven wheels: the mean of the two
+steer-axle wheel speeds (as reported) times the nominal r_0.
+
+Random draws, in this fixed order, all from the one generator passed in (conventions.md):
+at construction, accelerometer bias (3), roll-gyro bias (1), yaw-gyro bias (1), radius mismatch (10);
+per sample, accelerometer noise (3), roll-gyro noise (1), yaw-gyro noise (1). ``ideal`` draws nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+
+from estimators.base import SAMPLE_FIELDS, wheel_speed_field
+from .params import G_MPS2, WHEEL_NAMES
+
+__all__ = ["SensorInput", "SensorProfile", "SENSOR_PROFILES", "SensorModel", "specific_force_B",
+           "G_W_MPS2"]
+
+G_W_MPS2 = np.array([0.0, 0.0, -G_MPS2])
+"""Gravity in the world frame (z up)."""
+
+_N_WHEELS = len(WHEEL_NAMES)
+_STEER_IDX = tuple(WHEEL_NAMES.index(w) for w in ("steer_l", "steer_r"))
+_WHEEL_FIELDS = tuple(wheel_speed_field(w) for w in WHEEL_NAMES)
+
+
+def _vec(name: str, v, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"SensorInput.{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"SensorInput.{name} has non-finite values")
+    return a
+
+
+@dataclass(frozen=True)
+class SensorInput:
+    """Exact signals at one output sample, provided by the simulator.
+
+    - ``time_s``: simulated time of the sample.
+    - ``wheel_omega_radps``: (10,), ``WHEEL_NAMES`` order, spin about the axle, + rolling forward.
+    - ``v_cg_tractor_mps``: exact forward speed of the tractor c.g. (tractor body x).
+    - ``omega_tractor_B_radps``: (3,) tractor angular velocity in the tractor body frame.
+    - ``R_W_trailer``: (3, 3) rotation trailer body → world.
+    - ``a_W_imu_mps2``: (3,) acceleration of the IMU point in the world frame, averaged over the last
+      output interval (the simulator differentiates velocity).
+    - ``omega_trailer_B_radps``: (3,) trailer angular velocity in the trailer body frame.
+    """
+
+    time_s: float
+    wheel_omega_radps: np.ndarray
+    v_cg_tractor_mps: float
+    omega_tractor_B_radps: np.ndarray
+    R_W_trailer: np.ndarray
+    a_W_imu_mps2: np.ndarray
+    omega_trailer_B_radps: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("time_s", "v_cg_tractor_mps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v):
+                raise ValueError(f"SensorInput.{name} must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        object.__setattr__(self, "wheel_omega_radps", _vec("wheel_omega_radps", self.wheel_omega_radps, (_N_WHEELS,)))
+        object.__setattr__(self, "omega_tractor_B_radps", _vec("omega_tractor_B_radps", self.omega_tractor_B_radps, (3,)))
+        object.__setattr__(self, "R_W_trailer", _vec("R_W_trailer", self.R_W_trailer, (3, 3)))
+        object.__setattr__(self, "a_W_imu_mps2", _vec("a_W_imu_mps2", self.a_W_imu_mps2, (3,)))
+        object.__setattr__(self, "omega_trailer_B_radps", _vec("omega_trailer_B_radps", self.omega_trailer_B_radps, (3,)))
+
+
+def specific_force_B(R_W_B, a_W_mps2) -> np.ndarray:
+    """Specific force in body frame B, f_B = R_W_Bᵀ (a_W − g_W) (m/s²); +g on z for a level body at rest."""
+    return np.asarray(R_W_B, dtype=float).T @ (np.asarray(a_W_mps2, dtype=float) - G_W_MPS2)
+
+
+def _check_nonneg(cls: str, name: str, v: float) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ValueError(f"{cls}.{name} must be a non-negative number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """Every error parameter of the sensor set (SI units); all zero is the ideal sensor set.
+
+    Sources: the table in the ``testbed.sensors`` module docstring.
+    ``abs_teeth = 0`` means exact wheel speeds (no tone-wheel quantisation); ``v_ref_from_wheels``
+    selects the ABS reference speed (mean steer-wheel speed × r_0) instead of the exact c.g. speed.
+    """
+
+    name: str
+    accel_noise_density_mps2_per_rthz: float = 0.0
+    accel_bias_sigma_mps2: float = 0.0
+    gyro_noise_density_radps_per_rthz: float = 0.0
+    gyro_bias_sigma_radps: float = 0.0
+    abs_teeth: int = 0
+    abs_timer_resolution_s: float = 0.0
+    abs_latency_s: float = 0.0
+    imu_latency_s: float = 0.0
+    radius_mismatch_sigma: float = 0.0
+    v_ref_from_wheels: bool = False
+
+    def __post_init__(self) -> None:
+        n = f"SensorProfile[{self.name}]"
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"SensorProfile.name must be a non-empty string, got {self.name!r}")
+        for f in ("accel_noise_density_mps2_per_rthz", "accel_bias_sigma_mps2", "gyro_noise_density_radps_per_rthz",
+                  "gyro_bias_sigma_radps", "abs_timer_resolution_s", "abs_latency_s", "imu_latency_s",
+                  "radius_mismatch_sigma"):
+            _check_nonneg(n, f, getattr(self, f))
+        if isinstance(self.abs_teeth, bool) or not isinstance(self.abs_teeth, int) or self.abs_teeth < 0:
+            raise ValueError(f"{n}.abs_teeth must be a non-negative integer, got {self.abs_teeth!r}")
+        if self.radius_mismatch_sigma > 0.05:
+            raise ValueError(f"{n}.radius_mismatch_sigma must be <= 0.05, got {self.radius_mismatch_sigma!r}")
+
+    @property
+    def is_ideal(self) -> bool:
+        return (self.accel_noise_density_mps2_per_rthz == 0 and self.accel_bias_sigma_mps2 == 0
+                and self.gyro_noise_density_radps_per_rthz == 0 and self.gyro_bias_sigma_radps == 0
+                and self.abs_teeth == 0 and self.abs_latency_s == 0 and self.imu_latency_s == 0
+                and self.radius_mismatch_sigma == 0 and not self.v_ref_from_wheels)
+
+    @staticmethod
+    def latency_samples(latency_s: float, output_dt_s: float) -> int:
+        """Delay in whole output samples: round(latency / Δt)."""
+        return int(math.floor(latency_s / output_dt_s + 0.5 + 1e-9))
+
+    def noise_sigmas(self, output_dt_s: float) -> tuple[float, float]:
+        """(accelerometer, gyroscope) white-noise σ per sample for the output period (Nyquist bandwidth)."""
+        bw = 1.0 / (2.0 * output_dt_s)
+        return (self.accel_noise_density_mps2_per_rthz * math.sqrt(bw),
+                self.gyro_noise_density_radps_per_rthz * math.sqrt(bw))
+
+
+SENSOR_PROFILES: Mapping[str, SensorProfile] = MappingProxyType({
+    # The paper's setting: exact signals.
+    "ideal": SensorProfile("ideal"),
+    # Automotive-grade sensors; every value and its source in the module docstring.
+    "realistic": SensorProfile(
+        "realistic",
+        accel_noise_density_mps2_per_rthz=150e-6 * G_MPS2,
+        accel_bias_sigma_mps2=0.05,
+        gyro_noise_density_radps_per_rthz=math.radians(0.014),
+        gyro_bias_sigma_radps=math.radians(0.2),
+        abs_teeth=100,
+        abs_timer_resolution_s=1e-6,
+        abs_latency_s=0.020,
+        imu_latency_s=0.010,
+        radius_mismatch_sigma=0.003,
+        v_ref_from_wheels=True,
+    ),
+})
+"""Sensor profiles by name: ``ideal`` (exact signals, the paper's setting) and ``realistic``."""
+
+
+class _ToneWheels:
+    """ABS speed from tooth-edge timing, for all wheels at once (module docstring)."""
+
+    def __init__(self, teeth: int, timer_resolution_s: float) -> None:
+        self.pitch_rad = 2.0 * math.pi / teeth
+        self.res_s = timer_resolution_s
+        self._t = None                                  # time of the previous sample
+        self._omega = None                              # true speed at the previous sample
+        self._teeth = np.zeros(_N_WHEELS)               # swept angle in teeth (|ω| integrated)
+        self._edge_t = np.full(_N_WHEELS, math.nan)     # time of the last edge
+        self._edge_n = np.zeros(_N_WHEELS)              # index of the last edge
+        self._value = np.zeros(_N_WHEELS)               # last reported |ω|
+
+    def _q(self, t):
+        return np.round(t / self.res_s) * self.res_s if self.res_s > 0 else t
+
+    def update(self, t: float, omega: np.ndarray) -> np.ndarray:
+        w = np.abs(omega)
+        if self._t is None:
+            # Start as if the wheels had turned steadily at this speed: exact first reading.
+            self._t, self._omega = t, w
+            self._value = w.copy()
+            self._edge_t = np.full(_N_WHEELS, t)
+            return np.sign(omega) * self._value
+        dt = t - self._t
+        if not dt > 0:
+            raise ValueError(f"sensor samples must advance in time, got {t} after {self._t}")
+        n0 = self._teeth
+        n1 = n0 + 0.5 * (self._omega + w) * dt / self.pitch_rad     # trapezoid on ω
+        k0, k1 = np.floor(n0), np.floor(n1)
+        new = k1 > k0
+        # time of the last edge crossed in this interval (linear in n between the samples)
+        frac = np.where(new, (k1 - n0) / np.where(n1 > n0, n1 - n0, 1.0), 0.0)
+        t_edge = self._q(self._t + frac * dt)
+        have_prev = np.isfinite(self._edge_t)
+        span = t_edge - self._edge_t
+        ok = new & have_prev & (span > 0)
+        self._value = np.where(ok, (k1 - self._edge_n) * self.pitch_rad / np.where(ok, span, 1.0), self._value)
+        # no new edge: at most one tooth since the last edge
+        since = t - self._edge_t
+        bound = np.where(since > 0, self.pitch_rad / np.where(since > 0, since, 1.0), np.inf)
+        self._value = np.where(new, self._value, np.minimum(self._value, bound))
+        self._edge_t = np.where(new, t_edge, self._edge_t)
+        self._edge_n = np.where(new, k1, self._edge_n)
+        self._teeth, self._t, self._omega = n1, t, w
+        return np.sign(omega) * self._value
+
+
+class SensorModel:
+    """Turns ``SensorInput`` into sensor samples (``estimators.SAMPLE_FIELDS``) under a profile.
+
+    ``rng`` is the run's one generator (all draws documented in the module docstring);
+    ``output_dt_s`` the sample period; ``rolling_radius_m`` the nominal r_0 of the ABS.
+    Call ``sample`` once per output sample, in time order.
+    """
+
+    def __init__(self, profile: str | SensorProfile, rng: np.random.Generator, output_dt_s: float,
+                 rolling_radius_m: float = 0.51) -> None:
+        if isinstance(profile, str):
+            if profile not in SENSOR_PROFILES:
+                raise ValueError(f"unknown sensor profile {profile!r}; known: {', '.join(SENSOR_PROFILES)}")
+            profile = SENSOR_PROFILES[profile]
+        if not isinstance(profile, SensorProfile):
+            raise TypeError(f"profile must be a name or a SensorProfile, got {type(profile).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if not (isinstance(output_dt_s, (int, float)) and math.isfinite(output_dt_s) and output_dt_s > 0):
+            raise ValueError(f"output_dt_s must be a positive number, got {output_dt_s!r}")
+        if not (isinstance(rolling_radius_m, (int, float)) and math.isfinite(rolling_radius_m) and rolling_radius_m > 0):
+            raise ValueError(f"rolling_radius_m must be a positive number, got {rolling_radius_m!r}")
+        self.profile = profile
+        self.rng = rng
+        self.output_dt_s = float(output_dt_s)
+        self.rolling_radius_m = float(rolling_radius_m)
+        p = profile
+        self.accel_sigma_mps2, self.gyro_sigma_radps = p.noise_sigmas(self.output_dt_s)
+        # per-run draws, fixed order (module docstring); none for the ideal profile
+        self.accel_bias_mps2 = np.zeros(3)
+        self.roll_gyro_bias_radps = 0.0
+        self.yaw_gyro_bias_radps = 0.0
+        self.radius_error = np.zeros(_N_WHEELS)
+        if p.accel_bias_sigma_mps2 > 0:
+            self.accel_bias_mps2 = rng.normal(0.0, p.accel_bias_sigma_mps2, 3)
+        if p.gyro_bias_sigma_radps > 0:
+            self.roll_gyro_bias_radps = float(rng.normal(0.0, p.gyro_bias_sigma_radps))
+            self.yaw_gyro_bias_radps = float(rng.normal(0.0, p.gyro_bias_sigma_radps))
+        if p.radius_mismatch_sigma > 0:
+            self.radius_error = rng.normal(0.0, p.radius_mismatch_sigma, _N_WHEELS)
+        self.abs_delay_samples = p.latency_samples(p.abs_latency_s, self.output_dt_s)
+        self.imu_delay_samples = p.latency_samples(p.imu_latency_s, self.output_dt_s)
+        self._tone = _ToneWheels(p.abs_teeth, p.abs_timer_resolution_s) if p.abs_teeth > 0 else None
+        self._abs_line: deque[np.ndarray] = deque(maxlen=self.abs_delay_samples + 1)
+        self._imu_line: deque[np.ndarray] = deque(maxlen=self.imu_delay_samples + 1)
+
+    def ideal(self, inp: SensorInput) -> dict[str, float]:
+        """The exact sample (``ideal`` profile), independent of the model's state."""
+        f = specific_force_B(inp.R_W_trailer, inp.a_W_imu_mps2)
+        out = {"time_s": inp.time_s}
+        out.update({k: float(w) for k, w in zip(_WHEEL_FIELDS, inp.wheel_omega_radps)})
+        out["v_ref_mps"] = inp.v_cg_tractor_mps
+        out["yaw_rate_tractor_radps"] = float(inp.omega_tractor_B_radps[2])
+        out["ax_trailer_imu_mps2"] = float(f[0])
+        out["ay_trailer_imu_mps2"] = float(f[1])
+        out["az_trailer_imu_mps2"] = float(f[2])
+        out["roll_rate_trailer_radps"] = float(inp.omega_trailer_B_radps[0])
+        return out
+
+    def sample(self, inp: SensorInput) -> dict[str, float]:
+        """One sensor sample at ``inp.time_s``: exactly ``estimators.SAMPLE_FIELDS``, in that order."""
+        if not isinstance(inp, SensorInput):
+            raise TypeError(f"sample() takes a SensorInput, got {type(inp).__name__}")
+        p = self.profile
+        if p.is_ideal:
+            return self.ideal(inp)
+        # --- ABS group: wheel speeds, v_ref, tractor yaw rate (ESC over CAN) ----------------------
+        omega = inp.wheel_omega_radps / (1.0 + self.radius_error)
+        if self._tone is not None:
+            omega = self._tone.update(inp.time_s, omega)
+        f = specific_force_B(inp.R_W_trailer, inp.a_W_imu_mps2) + self.accel_bias_mps2
+        roll = float(inp.omega_trailer_B_radps[0]) + self.roll_gyro_bias_radps
+        yaw = float(inp.omega_tractor_B_radps[2]) + self.yaw_gyro_bias_radps
+        # white noise, fixed order: accelerometer (3), roll gyro, yaw gyro
+        if self.accel_sigma_mps2 > 0:
+            f = f + self.rng.normal(0.0, self.accel_sigma_mps2, 3)
+        if self.gyro_sigma_radps > 0:
+            roll += float(self.rng.normal(0.0, self.gyro_sigma_radps))
+            yaw += float(self.rng.normal(0.0, self.gyro_sigma_radps))
+        if p.v_ref_from_wheels:
+            v_ref = float(np.mean(omega[list(_STEER_IDX)])) * self.rolling_radius_m
+        else:
+            v_ref = inp.v_cg_tractor_mps
+        abs_now = np.concatenate([omega, [v_ref, yaw]])
+        imu_now = np.array([f[0], f[1], f[2], roll])
+        abs_out = self._delay(self._abs_line, abs_now)
+        imu_out = self._delay(self._imu_line, imu_now)
+        out = {"time_s": inp.time_s}
+        out.update({k: float(w) for k, w in zip(_WHEEL_FIELDS, abs_out[:_N_WHEELS])})
+        out["v_ref_mps"] = float(abs_out[_N_WHEELS])
+        out["yaw_rate_tractor_radps"] = float(abs_out[_N_WHEELS + 1])
+        out["ax_trailer_imu_mps2"] = float(imu_out[0])
+        out["ay_trailer_imu_mps2"] = float(imu_out[1])
+        out["az_trailer_imu_mps2"] = float(imu_out[2])
+        out["roll_rate_trailer_radps"] = float(imu_out[3])
+        return out
+
+    @staticmethod
+    def _delay(line: deque, value: np.ndarray) -> np.ndarray:
+        if not line:
+            line.extend([value] * line.maxlen)   # start filled with the first sample
+        else:
+            line.append(value)
+        return line[0]
+
