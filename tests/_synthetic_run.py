@@ -69,8 +69,13 @@ def _quat_from_rpy(roll, pitch, yaw):
 def synthetic_result(duration_s: float = 3.0, *, seed: int = 0, speed_kmh: float = 80.0,
                      estimators: tuple[str, ...] = (TOY_SPEC,)) -> RunResult:
     """A ``RunResult`` with ``duration_s`` of data at 100 Hz output and 10 Hz estimator rate."""
-    cfg = RunConfig(manoeuvre="dlc", loading="full", speed_kmh=speed_kmh, duration_s=duration_s, seed=seed,
-                    estimators=estimators)
+    return synthetic_from_config(RunConfig(manoeuvre="dlc", loading="full", speed_kmh=speed_kmh,
+                                           duration_s=duration_s, seed=seed, estimators=estimators))
+
+
+def synthetic_from_config(cfg: RunConfig) -> RunResult:
+    """A synthetic ``RunResult`` for any configuration (a campaign's ``run_fn`` in the tests)."""
+    duration_s = cfg.duration_s
     veh = default_vehicle(cfg.loading)
     rng = cfg.rng()
     n = int(round(duration_s * cfg.output_rate_hz))
@@ -132,7 +137,7 @@ def synthetic_result(duration_s: float = 3.0, *, seed: int = 0, speed_kmh: float
     from estimators.base import resolve_estimator
 
     estimates = {}
-    for spec in estimators:
+    for spec in cfg.estimators:
         cls = resolve_estimator(spec)
         estimates[cls.name] = run_estimator(cls(dt_s=1.0 / cfg.estimator_rate_hz), samples)
 

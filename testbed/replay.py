@@ -1,0 +1,215 @@
+"""Replay: run estimators on recorded logs, without simulating, and score them like the campaign.
+
+``llt-testbed replay PATH [--estimator NAME ...] [--out DIR]``
+
+``PATH`` is one ``.mcap`` run log or a campaign folder (its ``runs/*.mcap``; any ``.mcap`` directly in
+the folder is taken too). Each log's ``/estimator_input`` (float64, bit for bit what the estimators
+consumed when the run was simulated) is fed to the estimators, and the tidy metrics come from
+``testbed.metrics.run_metrics`` with ``run_info_from(config, summary)``: the same function and the same
+inputs as ``testbed.campaign``, so replaying a campaign's logs with its estimators gives its
+``metrics.csv`` exactly, row for row.
+
+Estimators default to those recorded in each log's configuration; ``--estimator`` replaces them for
+every log. Each estimator is built as the simulator builds it (``make_estimator``): nominal parameters
+(Table 2) and ``dt_s = 1 / estimator_rate_hz``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from estimators.base import resolve_estimator, run_estimator
+
+from .config import RunConfig
+from .mcap_log import LoggedRun, LogError, read_run_log
+from .metrics import METRIC_COLUMNS, run_info_from, run_metrics
+
+__all__ = [
+    "ReplayError",
+    "ReplayOutcome",
+    "log_paths",
+    "make_estimator",
+    "replay_run",
+    "replay_logs",
+    "replay",
+    "summary_table",
+    "cli_replay",
+]
+
+RUNS_DIR = "runs"
+
+
+class ReplayError(ValueError):
+    """A replay that cannot start: a missing path, a folder without logs, a bad estimator list."""
+
+
+@dataclass(frozen=True)
+class ReplayOutcome:
+    """``metrics``: tidy rows (``METRIC_COLUMNS``) of every log that replayed; ``errors``: log path ->
+    one-line error of every log that did not (corrupt, truncated, an estimator that raised)."""
+
+    metrics: pd.DataFrame
+    errors: dict[str, str] = field(default_factory=dict)
+    paths: tuple[Path, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+
+def log_paths(path: str | os.PathLike) -> list[Path]:
+    """The logs under ``path``: ``[path]`` for a file; for a folder ``runs/*.mcap`` and ``*.mcap``.
+
+    A campaign folder's logs come in its campaign's run order (``campaign.toml``), so that replay
+    rows line up with the campaign's ``metrics.csv``; logs it does not list follow, by name.
+    Raises ``ReplayError`` for a missing path or a folder without logs.
+    """
+    p = Path(path)
+    if p.is_file():
+        return [p]
+    if not p.exists():
+        raise ReplayError(f"{p}: no such file or folder")
+    if not p.is_dir():
+        raise ReplayError(f"{p}: not a log file or a folder")
+    found = sorted({*(p / RUNS_DIR).glob("*.mcap"), *p.glob("*.mcap")}, key=lambda q: (q.name, str(q)))
+    found = [q for q in found if q.is_file()]
+    if not found:
+        raise ReplayError(f"{p}: no .mcap logs (looked in {p / RUNS_DIR} and {p})")
+    order = _campaign_order(p)
+    if order:
+        rank = {rid: i for i, rid in enumerate(order)}
+        found.sort(key=lambda q: (rank.get(q.stem, len(rank)), q.name))
+    return found
+
+
+def _campaign_order(folder: Path) -> list[str]:
+    src = folder / "campaign.toml"
+    if not src.is_file():
+        return []
+    try:
+        from .campaign import load_campaign
+
+        return list(load_campaign(src, check_estimators=False).run_ids)
+    except Exception:  # an unreadable campaign file only loses the ordering, not the replay
+        return []
+
+
+def make_estimator(spec: str, config: RunConfig):
+    """The estimator ``spec`` (a built-in name or ``package.module:Class``) for a run of ``config``:
+    default nominal parameters and ``dt_s = 1 / estimator_rate_hz``."""
+    cls = resolve_estimator(spec)
+    return cls(dt_s=1.0 / config.estimator_rate_hz)
+
+
+def _resolve_all(specs: Sequence[str]) -> None:
+    """Every spec resolves and names a distinct estimator; else ``EstimatorError`` / ``ReplayError``."""
+    names: dict[str, str] = {}
+    for spec in specs:
+        cls = resolve_estimator(spec)
+        name = getattr(cls, "name", spec)
+        if name in names:
+            raise ReplayError(f"estimators {names[name]!r} and {spec!r} both call themselves {name!r}")
+        names[name] = spec
+
+
+def replay_run(logged: LoggedRun, estimators: Sequence[str] | None = None) -> pd.DataFrame:
+    """Tidy metrics of one logged run with ``estimators`` (default: those of its configuration)."""
+    specs = list(logged.config.estimators if estimators is None else estimators)
+    _resolve_all(specs)
+    estimates = {}
+    for spec in specs:
+        est = make_estimator(spec, logged.config)
+        name = getattr(est, "name", spec)
+        estimates[name] = run_estimator(est, logged.samples)
+    return run_metrics(run_info_from(logged.config, logged.summary), logged.samples, estimates)
+
+
+def replay_logs(path: str | os.PathLike, estimators: Sequence[str] | None = None) -> ReplayOutcome:
+    """Replay every log under ``path``; a log that fails is recorded in ``errors`` and the others go on.
+
+    Raises (before reading any log) ``ReplayError`` for a missing path or no logs, and
+    ``EstimatorError`` for an estimator that cannot be resolved.
+    """
+    if estimators is not None:
+        estimators = list(estimators)
+        if not estimators:
+            raise ReplayError("give at least one estimator, or none to use the logs' own")
+        _resolve_all(estimators)
+    paths = log_paths(path)
+    frames, errors = [], {}
+    for p in paths:
+        try:
+            logged = read_run_log(p)
+            frames.append(replay_run(logged, estimators))
+        except LogError as exc:
+            errors[str(p)] = str(exc)
+        except Exception as exc:  # an estimator or a configuration that fails on this log
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            errors[str(p)] = f"{p}: {type(exc).__name__}: {msg}"
+    metrics = (pd.concat(frames, ignore_index=True) if frames
+               else pd.DataFrame(columns=list(METRIC_COLUMNS)))
+    return ReplayOutcome(metrics=metrics, errors=errors, paths=tuple(paths))
+
+
+def replay(path: str | os.PathLike, estimators: list[str] | None = None) -> pd.DataFrame:
+    """Tidy metrics (``testbed.metrics.METRIC_COLUMNS``) of every log under ``path``.
+
+    Strict: the first log that cannot be replayed raises its error (``LogError`` for a damaged log,
+    ``EstimatorError`` for an estimator that cannot be resolved, ``ReplayError`` for a missing path).
+    ``replay_logs`` is the forgiving variant that collects errors.
+    """
+    if estimators is not None:
+        estimators = list(estimators)
+        _resolve_all(estimators)
+    frames = [replay_run(read_run_log(p), estimators) for p in log_paths(path)]
+    return pd.concat(frames, ignore_index=True)
+
+
+def summary_table(metrics: pd.DataFrame) -> str:
+    """A compact text table: one line per run x estimator, r.m.s. and peak error of LLT_A and LLT_B."""
+    if metrics.empty:
+        return "(no metrics)"
+    keep = metrics[(metrics["estimator"] != "truth") & metrics["metric"].isin(["rms", "peak_error"])]
+    if keep.empty:
+        return "(no estimator metrics)"
+    wide = keep.pivot_table(index=["run_id", "estimator"], columns=["metric", "signal"], values="value",
+                            aggfunc="first", sort=False)
+    cols = [(m, s) for m in ("rms", "peak_error") for s in ("llt_a", "llt_b")]
+    head = f"{'run':<28} {'estimator':<16}" + "".join(f"{m.replace('_error', '') + ' ' + s.upper():>12}"
+                                                        for m, s in cols)
+    lines = [head, "-" * len(head)]
+    for (run_id, est), row in wide.iterrows():
+        vals = []
+        for c in cols:
+            v = row.get(c, math.nan)
+            vals.append(f"{v:>12.4f}" if isinstance(v, float) and math.isfinite(v) else f"{'-':>12}")
+        lines.append(f"{run_id:<28} {est:<16}" + "".join(vals))
+    return "\n".join(lines)
+
+
+def cli_replay(args) -> int:
+    """``llt-testbed replay``: 0 if every log replayed; 1 if some did not (the others' metrics are still
+    written and printed); a missing path or an unknown estimator raises (one line, exit 2)."""
+    outcome = replay_logs(args.path, args.estimator)
+    for msg in outcome.errors.values():
+        print(f"llt-testbed replay: error: {msg}", file=sys.stderr)
+    print(summary_table(outcome.metrics))
+    n_ok = len(outcome.paths) - len(outcome.errors)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        target = out / "metrics.csv"
+        tmp = target.with_name(target.name + ".tmp")
+        outcome.metrics.to_csv(tmp, index=False)  # the campaign's format: tidy rows, no index
+        os.replace(tmp, target)
+        print(f"replayed {n_ok} of {len(outcome.paths)} log(s); wrote {target}")
+    else:
+        print(f"replayed {n_ok} of {len(outcome.paths)} log(s)")
+    return 0 if outcome.ok else 1

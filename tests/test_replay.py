@@ -1,0 +1,126 @@
+"""Replay: estimators on recorded logs give the campaign's metrics exactly; bad input fails in one line."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import io
+import os
+import sys
+import textwrap
+
+import pandas as pd
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _synthetic_run import TOY_B_SPEC, TOY_SPEC, synthetic_from_config, synthetic_result  # noqa: E402
+
+from testbed.cli import main  # noqa: E402
+from testbed.mcap_log import LogError, write_run_log  # noqa: E402
+from testbed.metrics import METRIC_COLUMNS, run_info_from, run_metrics  # noqa: E402
+from testbed.params import default_vehicle  # noqa: E402
+from testbed.replay import ReplayError, log_paths, replay, replay_logs, summary_table  # noqa: E402
+
+
+def _write(result, path):
+    with open(path, "wb") as f:
+        write_run_log(result, default_vehicle(result.config.loading), f)
+    return path
+
+
+def _direct(result, estimates=None):
+    return run_metrics(run_info_from(result.config, result.summary), result.samples,
+                       result.estimates if estimates is None else estimates)
+
+
+@pytest.fixture(scope="module")
+def result():
+    return synthetic_result(4.0, estimators=(TOY_SPEC, TOY_B_SPEC))
+
+
+@pytest.fixture()
+def log(tmp_path, result):
+    return _write(result, tmp_path / f"{result.config.run_id}.mcap")
+
+
+def test_replay_equals_metrics_of_the_run_result_exactly(result, log):
+    got = replay(log)
+    expected = _direct(result)
+    assert list(got.columns) == list(METRIC_COLUMNS)
+    assert set(got["estimator"]) == {"truth", "toy", "toy_b"}
+    pd.testing.assert_frame_equal(got, expected, check_exact=True)
+
+
+def test_replay_with_named_estimators_replaces_the_logged_ones(result, log):
+    got = replay(log, [TOY_B_SPEC])
+    pd.testing.assert_frame_equal(got, _direct(result, {"toy_b": result.estimates["toy_b"]}), check_exact=True)
+
+
+def test_replay_of_a_campaign_folder_reproduces_its_metrics_csv(tmp_path, capsys):
+    from testbed.campaign import run_campaign
+
+    spec = tmp_path / "mini.toml"
+    spec.write_text(textwrap.dedent(f"""\
+        [campaign]
+        name = "mini"
+        [grid]
+        manoeuvres = ["dlc"]
+        loadings = ["full", "empty"]
+        speeds_kmh = [80, 60]
+        [run]
+        duration_s = 2.0
+        estimators = ["{TOY_SPEC}", "{TOY_B_SPEC}"]
+        """))
+    out = tmp_path / "camp"
+    with cf.ThreadPoolExecutor(1) as pool:  # in-process: the synthetic run_fn needs no pickling
+        outcome = run_campaign(spec, out, executor=pool, run_fn=synthetic_from_config, progress=False,
+                               report=False)
+    assert outcome.ok and outcome.n_simulated == 4
+    assert [p.stem for p in log_paths(out)] == list(outcome.campaign.run_ids)  # campaign order
+    rout = tmp_path / "replayed"
+    assert main(["replay", str(out), "--out", str(rout)]) == 0
+    # the same file, byte for byte: same rows, same order, same float formatting
+    assert (rout / "metrics.csv").read_bytes() == (out / "metrics.csv").read_bytes()
+    printed = capsys.readouterr().out
+    assert "dlc-empty-060" in printed and "replayed 4 of 4" in printed
+
+
+def test_a_corrupt_log_is_reported_and_the_others_still_written(tmp_path, result, capsys):
+    runs = tmp_path / "camp" / "runs"
+    runs.mkdir(parents=True)
+    good = _write(result, runs / "a-good.mcap")
+    data = good.read_bytes()
+    (runs / "b-truncated.mcap").write_bytes(data[: len(data) // 2])
+    with pytest.raises(LogError, match="b-truncated.mcap"):
+        replay(tmp_path / "camp")
+    outcome = replay_logs(tmp_path / "camp")
+    assert list(outcome.errors) == [str(runs / "b-truncated.mcap")]
+    pd.testing.assert_frame_equal(outcome.metrics, _direct(result), check_exact=True)
+
+    out = tmp_path / "out"
+    assert main(["replay", str(tmp_path / "camp"), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "b-truncated.mcap" in err[0]
+    written = pd.read_csv(out / "metrics.csv")
+    assert set(written["run_id"]) == {result.config.run_id} and len(written) == len(_direct(result))
+
+
+def test_missing_path_fails_in_one_line(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nowhere" in err[0] and "no such file" in err[0]
+    with pytest.raises(ReplayError, match="no .mcap logs"):
+        log_paths(tmp_path)  # an empty folder
+
+
+def test_unknown_estimator_fails_in_one_line_before_reading(log, capsys):
+    assert main(["replay", str(log), "--estimator", "no_such_estimator"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no_such_estimator" in err[0]
+
+
+def test_summary_table_without_out_prints_rms_per_estimator(result, log, capsys):
+    assert main(["replay", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert result.config.run_id in out and "toy_b" in out and "rms LLT_B" in out
+    rms_b = _direct(result).query("estimator == 'toy' and signal == 'llt_b' and metric == 'rms'")["value"].iloc[0]
+    assert f"{rms_b:.4f}" in summary_table(replay(log))
