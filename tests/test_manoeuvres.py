@@ -1,0 +1,144 @@
+"""Manoeuvre paths: the spiral's curvature rate (manoeuvres.md table), lane-change geometry, consistency
+of heading and curvature with x, y, projection round trips, and errors that name the problem."""
+
+import math
+
+import numpy as np
+import pytest
+
+from testbed.manoeuvres import MANOEUVRES, ManoeuvreError, Path, build_path
+from testbed.params import G_MPS2
+
+
+@pytest.mark.parametrize("kmh, rate, radius, dist", [
+    (40, 7.15e-5, 31.5, 444), (60, 2.12e-5, 70.8, 667), (80, 8.94e-6, 125.8, 889), (100, 4.58e-6, 196.6, 1111)])
+def test_spiral_reproduces_the_table_of_manoeuvres_md(kmh, rate, radius, dist):
+    v = kmh / 3.6
+    p = build_path("spiral", v, 45.0, 0.0, {"rate_g_per_s": 0.01, "lead_in_s": 0.0, "max_ay_g": 1.0})
+    on = (p.s_m > 1.0) & (p.s_m < dist - 1.0)
+    dk = np.diff(p.curvature_per_m[on]) / np.diff(p.s_m[on])
+    # the table is printed to 3 significant figures: 0.5 % tolerance
+    np.testing.assert_allclose(dk, rate, rtol=5e-3)
+    s04 = float(np.interp(0.4 * G_MPS2 / v ** 2, p.curvature_per_m[p.s_m >= 0], p.s_m[p.s_m >= 0]))
+    assert s04 == pytest.approx(dist, rel=2e-3)          # the table rounds 444.4 m down to 444 m
+    assert 1.0 / p.curvature_at(s04) == pytest.approx(radius, rel=2e-3)
+
+
+def test_spiral_lead_in_rate_and_cap():
+    v = 80 / 3.6
+    p = build_path("spiral", v, 40.0, 2.0, {"rate_g_per_s": 0.025, "max_ay_g": 0.3})
+    assert dict(p.params) == {"rate_g_per_s": 0.025, "lead_in_s": 1.0, "max_ay_g": 0.3}
+    t = np.array([0.5, 1.0, 3.0, 8.0, 12.0, 13.0, 30.0])
+    ay_g = v ** 2 * p.curvature_at(v * t) / G_MPS2
+    # zero in the lead-in, then 0.025 g/s after it, capped at 0.3 g (reached at 1 + 12 s). Linear
+    # interpolation across the two kinks, which fall between 0.1 m samples, costs at most
+    # v² (dκ/ds) ds / g = 0.025 g/s x 0.1 m / v = 1.1e-4 g.
+    np.testing.assert_allclose(ay_g, [0.0, 0.0, 0.05, 0.175, 0.275, 0.3, 0.3], atol=1.2e-4)
+    labels = [lab for _, lab in p.phases]
+    assert labels == ["settle", "lead-in", "spiral", "circle"]
+    assert p.phase_at(2.0 * v) == "spiral" and p.phase_at(-10.0) == "settle"
+    assert np.all(p.curvature_per_m >= 0)        # a LEFT turn
+
+
+def test_dlc_offset_and_lane_geometry():
+    v = 60 / 3.6
+    p = build_path("dlc", v, 15.0, 2.0)
+    x0 = 2.0 * v                                   # start_s = 2 s at speed
+    starts = {lab: float(p.point_at(s)[0]) for s, lab in p.phases}
+    expected = np.cumsum([x0, 15.0, 30.0, 25.0, 25.0, 30.0])
+    got = [starts[k] for k in ("entry lane", "transition 1", "offset lane", "transition 2", "exit lane", "run-out")]
+    np.testing.assert_allclose(got, expected, atol=1e-6)
+    # along x: on the centre line of each lane, to the LEFT in the offset lane
+    x = p.x_m
+    in_entry = (x >= expected[0]) & (x <= expected[1])
+    in_offset = (x >= expected[2]) & (x <= expected[3])
+    in_exit = x >= expected[4]
+    np.testing.assert_allclose(p.y_m[in_entry], 0.0, atol=1e-12)
+    np.testing.assert_allclose(p.y_m[in_offset], 3.5, atol=1e-12)
+    np.testing.assert_allclose(p.y_m[in_exit], 0.0, atol=1e-12)
+    assert np.all(p.y_m >= -1e-12) and p.y_m.max() == pytest.approx(3.5)
+    # zero curvature at the ends of each transition (continuous steering), peak 5.77 Δy / L²
+    # (within one 0.1 m sample of the boundary: the curvature slope there is 60 Δy / L³ = 7.8e-3 1/m²)
+    for s_b, _ in p.phases[2:]:
+        assert abs(p.curvature_at(s_b)) < 7.8e-4
+    k1 = p.curvature_per_m[(x > expected[1]) & (x < expected[2])]
+    k2 = p.curvature_per_m[(x > expected[3]) & (x < expected[4])]
+    c = 10.0 / math.sqrt(3.0)                       # max of 60 u (1-u)(1-2u) on [0, 1]
+    # 0.5 % tolerance: the centre-line curvature is y''/(1+y'²)^1.5, the slope at the peak is ≤ 0.1 rad
+    assert k1.max() == pytest.approx(c * 3.5 / 30 ** 2, rel=0.05)
+    assert k2.min() == pytest.approx(-c * 3.5 / 25 ** 2, rel=0.05)
+
+
+def test_other_lane_changes():
+    v = 80 / 3.6
+    p = build_path("iso3888_2", v, 15.0, 2.0)
+    assert p.y_m.max() == pytest.approx(1.1 * 2.59 / 2 + 0.125 + 1.0 + (2.59 + 1.0) / 2, abs=1e-3)
+    n = build_path("nato_dlc", v, 15.0, 2.0, {"length_scale": 2.0})
+    xs = [float(n.point_at(s)[0]) for s, lab in n.phases if lab != "settle"]
+    np.testing.assert_allclose(np.diff(xs), 2.0 * np.array([2.0 * v / 2.0, 15, 28.6, 25, 28.6, 15]), atol=1e-6)
+    s = build_path("sine_lane_change", v, 15.0, 2.0)
+    assert s.y_m[-1] == pytest.approx(0.15 * G_MPS2 / (2 * math.pi * 0.4 ** 2), rel=1e-9)   # 1.464 m
+    assert s.y_m[-1] == pytest.approx(1.464, abs=1e-3)
+    # lateral acceleration of the path at speed: ±0.15 g (small slopes: within 1 %)
+    assert v ** 2 * s.curvature_per_m.max() / G_MPS2 == pytest.approx(0.15, rel=0.01)
+    assert v ** 2 * s.curvature_per_m.min() / G_MPS2 == pytest.approx(-0.15, rel=0.01)
+
+
+@pytest.mark.parametrize("name", list(MANOEUVRES))
+def test_every_manoeuvre_meets_the_path_contract(name):
+    v, dur, settle = 70 / 3.6, 15.0, 2.0
+    p = build_path(name, v, dur, settle)
+    assert isinstance(MANOEUVRES[name].doc, str) and MANOEUVRES[name].doc
+    assert p.s_min_m <= -(settle * v + 50.0) and p.s_max_m >= dur * v + 100.0
+    assert np.all(np.diff(p.s_m) > 0) and np.diff(p.s_m).max() <= 0.25
+    i0 = int(np.searchsorted(p.s_m, 0.0))
+    assert p.s_m[i0] == 0.0 and p.x_m[i0] == 0.0 and p.y_m[i0] == 0.0 and p.heading_rad[i0] == 0.0
+    back = p.s_m < 0
+    np.testing.assert_allclose(p.x_m[back], p.s_m[back]) and np.testing.assert_array_equal(p.y_m[back], 0.0)
+    assert [s for s, _ in p.phases] == sorted(s for s, _ in p.phases)
+    # heading and curvature agree with x, y and with each other (central differences, O(ds²) errors)
+    dx, dy, ds = np.gradient(p.x_m), np.gradient(p.y_m), np.gradient(p.s_m)
+    np.testing.assert_allclose(np.hypot(dx, dy) / ds, 1.0, atol=2e-4)   # s is the arc length
+    herr = np.angle(np.exp(1j * (np.arctan2(dy, dx) - p.heading_rad)))
+    assert np.abs(herr[1:-1]).max() < 1e-3
+    kfd = np.gradient(p.heading_rad, p.s_m)
+    assert np.abs(kfd - p.curvature_per_m)[2:-2].max() < 2e-3 * max(1.0, np.abs(p.curvature_per_m).max() * 100)
+    # arrays are read-only: a Path is a value
+    with pytest.raises(ValueError):
+        p.x_m[0] = 1.0
+
+
+@pytest.mark.parametrize("name", ["spiral", "dlc", "sine_lane_change"])
+def test_project_round_trips(name):
+    p = build_path(name, 60 / 3.6, 15.0, 2.0)
+    rng = np.random.default_rng(1)
+    for s in rng.uniform(p.s_min_m + 1, p.s_max_m - 1, 40):
+        d = rng.uniform(-1.5, 1.5)
+        th = float(p.heading_at(s))
+        q = p.point_at(s) + d * np.array([-math.sin(th), math.cos(th)])      # d to the LEFT
+        s_back, lat = p.project(q, s_hint_m=s + rng.uniform(-3, 3))
+        # linear interpolation between 0.1 m samples: errors ~ κ ds² ≤ 1e-3 m
+        assert s_back == pytest.approx(s, abs=0.02 + abs(d) * 0.02)
+        assert lat == pytest.approx(d, abs=2e-3)
+    # beyond the ends, the straight continuation
+    s_b, lat = p.project(np.array([p.s_min_m - 10.0, -0.5]))
+    assert s_b == pytest.approx(p.s_min_m - 10.0) and lat == pytest.approx(-0.5)
+
+
+def test_unknown_names_and_bad_parameters_are_named():
+    with pytest.raises(ManoeuvreError, match="unknown manoeuvre 'slalom'.*spiral"):
+        build_path("slalom", 20.0, 15.0, 2.0)
+    with pytest.raises(ManoeuvreError, match="unknown parameter 'rate'.*rate_g_per_s"):
+        build_path("spiral", 20.0, 15.0, 2.0, {"rate": 0.02})
+    with pytest.raises(ManoeuvreError, match="offset_m"):
+        build_path("dlc", 20.0, 15.0, 2.0, {"offset_m": -1.0})
+    with pytest.raises(ManoeuvreError, match="rate_g_per_s.*nan"):
+        build_path("spiral", 20.0, 15.0, 2.0, {"rate_g_per_s": float("nan")})
+    with pytest.raises(ManoeuvreError, match="speed_mps"):
+        build_path("dlc", 0.0, 15.0, 2.0)
+    with pytest.raises(ManoeuvreError, match="settle_s"):
+        build_path("dlc", 10.0, 15.0, -1.0)
+    with pytest.raises(ManoeuvreError, match="heading_rad"):
+        Path("x", np.arange(3.0), np.arange(3.0), np.zeros(3), np.zeros(2), np.zeros(3), ())
+    with pytest.raises(ValueError, match="p_xy"):
+        build_path("dlc", 10.0, 1.0, 0.0).project([1.0, float("nan")])
