@@ -17,7 +17,7 @@ Path follower (per call, ``dt_s`` after the previous one):
    e_ψ = wrap(ψ + asin(L κ(s_f)) − θ_path(s_f)) is zero in steady cornering.
 3. Preview error e_p = e_y + L_d sin e_ψ, with the look-ahead L_d = max(lookahead_min_m,
    lookahead_time_s · v) growing with speed: where the front axle will be, off the ideal, after L_d.
-4. δ = atan(L κ_ff) + K_us v² κ_ff − preview_gain · 2 L e_p / L_d² + integral, κ_ff the path curvature
+4. δ = asin(L κ_ff) + K_us v² κ_ff − preview_gain · 2 L e_p / L_d² + integral, κ_ff the path curvature
    at s_f + v·feedforward_preview_s (default 0: at the front axle; a kinematic bicycle's rear axle
    lags the front, so advancing the feed-forward made the lane-change errors worse). The feedback
    is the curvature 2 e_p / L_d² that closes e_p over L_d (the pure-pursuit law), times L. The
@@ -138,7 +138,8 @@ class PathFollower:
         ld = self.lookahead_m(v)
         e_p = e_y + ld * math.sin(e_psi)
         kappa_ff = float(self.path.curvature_at(s_f + v * self.feedforward_preview_s))
-        delta_ff = math.atan(L * kappa_ff) + self.understeer_gradient * v * v * kappa_ff
+        # front-axle reference: a kinematic bicycle whose front axle runs on radius R steers sin δ = L/R
+        delta_ff = math.asin(max(-1.0, min(1.0, L * kappa_ff))) + self.understeer_gradient * v * v * kappa_ff
         delta_fb = -self.preview_gain * 2.0 * L * e_p / (ld * ld)
         if self.integral_time_s > 0 and v > 0.5:
             self._integral_rad += delta_fb * dt_s / self.integral_time_s

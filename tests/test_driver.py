@@ -1,0 +1,155 @@
+"""Driver: the path follower on a kinematic bicycle, and the speed controller on a point mass."""
+
+import math
+
+import numpy as np
+import pytest
+
+from testbed.driver import PathFollower, SpeedController
+from testbed.manoeuvres import Path, build_path
+from testbed.params import G_MPS2, default_vehicle
+
+L = 5.5          # tractor wheelbase: steer axle (5.495 m) to the drive-tandem centre (0) [params]
+
+
+def bicycle(path, kmh, duration_s, *, dt=0.01, settle_s=2.0, steer_bias=0.0, y0=0.0, **kw):
+    """Kinematic bicycle (rear-axle reference, front axle on the path at the start), midpoint-integrated.
+
+    ψ̇ = v tan δ / L with v the rear-axle speed. Returns time (s, 0 at s = 0 of the path), the front
+    axle's lateral error (m) and δ (rad) per step.
+    """
+    v = kmh / 3.6
+    f = PathFollower(path, L, **kw)
+    xr, yr, psi = -settle_s * v - L, y0, 0.0
+    n = int(round((duration_s + settle_s) / dt))
+    t, e, d = np.empty(n), np.empty(n), np.empty(n)
+    for k in range(n):
+        p_front = np.array([xr + L * math.cos(psi), yr + L * math.sin(psi)])
+        delta = f.steer_angle(p_front, psi, v, dt)
+        t[k], e[k], d[k] = k * dt - settle_s, f.last_lateral_error_m, delta
+        delta_act = delta + steer_bias
+        psi_mid = psi + 0.5 * dt * v * math.tan(delta_act) / L
+        xr += dt * v * math.cos(psi_mid)
+        yr += dt * v * math.sin(psi_mid)
+        psi += dt * v * math.tan(delta_act) / L
+    return t, e, d
+
+
+@pytest.mark.parametrize("kmh", [40, 60, 80, 100])
+def test_holds_the_spiral_without_steady_error(kmh):
+    path = build_path("spiral", kmh / 3.6, 15.0, 2.0)
+    t, e, d = bicycle(path, kmh, 15.0)
+    after = t > 2.0                              # the transient of the spiral's onset at 1 s
+    assert np.abs(e[after]).max() < 0.3
+    assert np.abs(e[after]).max() < 0.1          # measured 0.01-0.06 m; the brief asks < 0.3 m
+
+
+@pytest.mark.parametrize("kmh", [40, 60, 80, 100])
+def test_double_lane_change_peak_error_below_one_metre(kmh):
+    path = build_path("dlc", kmh / 3.6, 10.0, 2.0)
+    t, e, d = bicycle(path, kmh, 10.0)
+    assert np.abs(e).max() < 1.0                 # measured 0.10, 0.22, 0.43, 0.58 m (rate limit binds)
+    assert np.abs(d).max() <= 0.6 + 1e-12
+
+
+def circle_path(radius_m: float) -> Path:
+    s = np.arange(-100.0, 600.0, 0.1)
+    th = np.where(s > 0, s / radius_m, 0.0)
+    x = np.where(s > 0, radius_m * np.sin(th), s)
+    y = np.where(s > 0, radius_m * (1 - np.cos(th)), 0.0)
+    k = np.where(s > 0, 1.0 / radius_m, 0.0)
+    return Path("circle", s, x, y, th, k, ((-100.0, "straight"), (0.0, "circle")))
+
+
+def test_steady_circle_steer_tends_to_wheelbase_times_curvature():
+    r = 60.0
+    t, e, d = bicycle(circle_path(r), 50, 20.0)
+    # Kinematic bicycle with the front axle on a circle of radius R: sin δ = L / R exactly.
+    assert d[-1] == pytest.approx(math.asin(L / r), abs=1e-4)
+    assert d[-1] == pytest.approx(L / r, rel=0.002)      # δ → L κ (asin(x) − x ≈ x³/6: 0.14 %)
+    # what is left 20 s in is the integral's slow unwinding of the entry transient (4 s time constant)
+    assert abs(e[-1]) < 3e-3
+
+
+def test_steering_rate_and_angle_limits():
+    path = build_path("dlc", 100 / 3.6, 8.0, 1.0)
+    dt = 0.01
+    t, e, d = bicycle(path, 100, 8.0, dt=dt, settle_s=1.0)
+    rate = np.abs(np.diff(np.concatenate([[0.0], d]))) / dt
+    assert rate.max() <= 0.8 * (1 + 1e-9)
+    assert rate.max() == pytest.approx(0.8)               # the rate limit is active in this case
+    # a large initial offset saturates the angle
+    t, e, d = bicycle(circle_path(30.0), 20, 3.0, y0=-6.0, max_steer_rad=0.3)
+    assert np.abs(d).max() == pytest.approx(0.3)
+
+
+def test_integral_removes_the_steady_error_of_a_steering_bias():
+    # A 0.01 rad actuator bias stands for the real vehicle's understeer; without the integral it
+    # leaves a steady offset of K-law size e ≈ 0.01 L_d² / (2 L) (0.65 m at 80 km/h), with it almost none.
+    kmh = 80
+    path = build_path("spiral", kmh / 3.6, 25.0, 2.0)
+    t, e_i, _ = bicycle(path, kmh, 25.0, steer_bias=0.01)
+    t, e_p, _ = bicycle(path, kmh, 25.0, steer_bias=0.01, integral_time_s=0.0)
+    late = t > 20.0
+    ld = 0.9 * kmh / 3.6
+    assert np.abs(e_p[late]).mean() == pytest.approx(0.01 * ld ** 2 / (2 * L), rel=0.15)
+    assert np.abs(e_i[late]).max() < 0.05
+
+
+def test_driver_bad_input():
+    path = build_path("dlc", 20.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="wheelbase_m"):
+        PathFollower(path, 0.0)
+    with pytest.raises(TypeError, match="Path"):
+        PathFollower("dlc", 5.5)
+    f = PathFollower(path, 5.5)
+    with pytest.raises(ValueError, match="dt_s"):
+        f.steer_angle(np.zeros(2), 0.0, 20.0, 0.0)
+    with pytest.raises(ValueError, match="p_xy"):
+        f.steer_angle(np.zeros(3), 0.0, 20.0, 0.01)
+
+
+def point_mass(ctrl, v0, duration_s, dt=0.01, grade_force_n=lambda t: 0.0):
+    """m v̇ = T / r − f_r m g − F_drag(v) − F_grade(t): the resistances the controller feeds forward."""
+    veh = ctrl.vehicle
+    m, r = veh.total_mass_kg, ctrl.rolling_radius_m
+    v, out_v, out_t = v0, [], []
+    for k in range(int(round(duration_s / dt))):
+        tq = ctrl.torque_nm(v, dt)
+        out_t.append(tq)
+        f = tq / r - ctrl.rolling_resistance * m * G_MPS2 - veh.aero.drag_force_n(v) - grade_force_n(k * dt)
+        v += dt * f / m
+        out_v.append(v)
+    return np.array(out_v), np.array(out_t)
+
+
+def test_speed_controller_holds_80_kmh_within_0p2_kmh():
+    veh = default_vehicle("full")
+    target = 80 / 3.6
+    c = SpeedController(target, veh)
+    v, tq = point_mass(c, 75 / 3.6, 60.0)
+    assert np.abs(v[2000:] - target).max() * 3.6 < 0.2        # after 20 s
+    # steady torque is the feed-forward: f_r m g r + drag r
+    assert tq[-1] == pytest.approx((0.006 * veh.weight_n + veh.aero.drag_force_n(target)) * 0.51, rel=1e-3)
+    # a 0.5 % grade step at 10 s: the integral brings it back within 0.2 km/h
+    c = SpeedController(target, veh)
+    grade = 0.005 * veh.weight_n
+    v, tq = point_mass(c, target, 80.0, grade_force_n=lambda t: grade if t > 10.0 else 0.0)
+    assert np.abs(v[:1000] - target).max() * 3.6 < 1e-6      # exact feed-forward: no error at all
+    assert np.abs(v[5000:] - target).max() * 3.6 < 0.2
+
+
+def test_speed_controller_never_negative_and_does_not_wind_up():
+    veh = default_vehicle("empty")
+    target = 80 / 3.6
+    c = SpeedController(target, veh)
+    v, tq = point_mass(c, 100 / 3.6, 120.0)
+    assert tq.min() >= 0.0 and tq.max() <= veh.driveline.max_wheel_torque_total_nm
+    assert tq[0] == 0.0                                        # too fast: coast, no braking
+    # after the coast-down, no large undershoot from a wound-up integrator
+    assert (target - v.min()) * 3.6 < 1.0
+    assert abs(v[-1] - target) * 3.6 < 0.2
+    with pytest.raises(ValueError, match="dt_s"):
+        c.torque_nm(20.0, -1.0)
+    with pytest.raises(ValueError, match="target_mps"):
+        SpeedController(-1.0, veh)
