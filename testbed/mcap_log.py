@@ -254,7 +254,6 @@ def _columns(df: pd.DataFrame, cols: Iterable[str], what: str) -> list[list]:
 # The 3D scene
 # --------------------------------------------------------------------------------------------------
 # Display-only dimensions that VehicleParams does not hold (a conventional US tractor) [lit].
-_TRACTOR_FRONT_OVERHANG_M = 1.0   # bumper ahead of the steer axle
 _TRACTOR_FRAME_BOTTOM_M = 0.95    # frame rails above the road
 _TRACTOR_FRAME_DEPTH_M = 0.30
 _TRACTOR_FRAME_WIDTH_M = 0.90
@@ -288,8 +287,9 @@ def body_shapes(vehicle: VehicleParams) -> dict[str, list[Shape]]:
 
     # Tractor: a frame-rail slab over the full length and a cab block at the front.
     cg_t = (tr.sprung_cg_x_m, 0.0, tr.sprung_cg_height_m)
-    front = tr.steer.x_m + _TRACTOR_FRONT_OVERHANG_M
-    rear = front - tr.length_m
+    # length_m centred between the front of the steer tyres and the back of the rear drive tyres
+    middle = 0.5 * (tr.steer.x_m + tr.steer.tyre.unloaded_radius_m + tr.drive2.x_m - tr.drive2.tyre.unloaded_radius_m)
+    front, rear = middle + 0.5 * tr.length_m, middle - 0.5 * tr.length_m
     rel = lambda x, y, z, cg: (x - cg[0], y - cg[1], z - cg[2])  # noqa: E731
     shapes["tractor"] = [
         Shape("cube", rel(0.5 * (front + rear), 0.0, _TRACTOR_FRAME_BOTTOM_M + 0.5 * _TRACTOR_FRAME_DEPTH_M, cg_t),
