@@ -216,7 +216,7 @@ class _ToneWheels:
             self._t, self._omega = t, w
             self._value = w.copy()
             self._edge_t = np.full(_N_WHEELS, t)
-            return np.sign(omega) * self._value
+            return self._signed(omega)
         dt = t - self._t
         if not dt > 0:
             raise ValueError(f"sensor samples must advance in time, got {t} after {self._t}")
@@ -238,7 +238,11 @@ class _ToneWheels:
         self._edge_t = np.where(new, t_edge, self._edge_t)
         self._edge_n = np.where(new, k1, self._edge_n)
         self._teeth, self._t, self._omega = n1, t, w
-        return np.sign(omega) * self._value
+        return self._signed(omega)
+
+    def _signed(self, omega: np.ndarray) -> np.ndarray:
+        # a direction-sensing (active) wheel-speed sensor; a wheel at rest keeps the + sign
+        return np.where(omega < 0.0, -self._value, self._value)
 
 
 class SensorModel:
