@@ -101,6 +101,7 @@ __all__ = [
 ]
 
 FORMAT_VERSION = "1"
+MCAP0_MAGIC = b"\x89MCAP0\r\n"  # MCAP spec: the 8 bytes that open and close every MCAP file
 
 TOPIC_SCENE = "/scene"
 TOPIC_TF = "/tf"
@@ -651,6 +652,10 @@ def read_run_log(path_or_stream: str | os.PathLike | BinaryIO) -> LoggedRun:
             path_or_stream.seek(0)
         data = path_or_stream.read()
 
+    if not data.startswith(MCAP0_MAGIC):
+        raise LogError(f"{label}: not an MCAP file (it does not start with the MCAP magic)")
+    if len(data) < 2 * len(MCAP0_MAGIC) or not data.endswith(MCAP0_MAGIC):
+        raise LogError(f"{label}: truncated MCAP log (no footer: the writer did not finish)")
     try:
         # A new decoder factory per file: the factory caches classes by schema id (ecosystem.md).
         reader = make_reader(io.BytesIO(data), validate_crcs=True, decoder_factories=[DecoderFactory()])
@@ -678,8 +683,7 @@ def read_run_log(path_or_stream: str | os.PathLike | BinaryIO) -> LoggedRun:
     except LogError as exc:
         raise LogError(f"{label}: not a complete run log: {_one_line(exc)}") from None
     except Exception as exc:  # any failure of a damaged file (struct, CRC, zstd, protobuf, JSON)
-        raise LogError(f"{label}: corrupt, truncated or not an MCAP run log "
-                       f"({type(exc).__name__}: {_one_line(exc)})") from None
+        raise LogError(f"{label}: corrupt MCAP log ({type(exc).__name__}: {_one_line(exc)})") from None
 
     def table(msgs: list, fields: tuple[str, ...], bools: frozenset[str] = frozenset()) -> pd.DataFrame:
         out = {}

@@ -265,6 +265,19 @@ def test_non_mcap_file_raises_log_error(tmp_path, content):
     _assert_one_line_naming(ei, path)
 
 
+def test_an_mcap_file_that_is_not_a_run_log_raises_log_error(tmp_path):
+    from mcap.writer import Writer
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.finish()
+    with pytest.raises(LogError, match="no 'run' metadata") as ei:
+        read_run_log(path)
+    _assert_one_line_naming(ei, path)
+
+
 def test_missing_file_raises_log_error(tmp_path):
     with pytest.raises(LogError) as ei:
         read_run_log(tmp_path / "nope.mcap")
