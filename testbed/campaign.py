@@ -67,6 +67,7 @@ import json
 import math
 import multiprocessing
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -220,11 +221,25 @@ def _run_table(source: str, r: Any) -> tuple[dict, dict[str, dict]]:
         where = f"run.manoeuvre_params.{man}"
         if not isinstance(table, dict):
             raise _err(source, where, f"must be a table of numbers, got {table!r}")
+        known = _manoeuvre_parameters(man)
         for k, v in table.items():
+            if known is not None and k not in known:
+                raise _err(source, f"{where}.{k}", f"unknown parameter of {man!r} (known: {', '.join(sorted(known))})")
             if not _is_number(v):
                 raise _err(source, f"{where}.{k}", f"must be a number, got {v!r}")
         per_man[man] = dict(table)
     return common, per_man
+
+
+def _manoeuvre_parameters(name: str) -> tuple[str, ...] | None:
+    """The free parameters of a manoeuvre from its registry (``testbed.manoeuvres``), or ``None`` if
+    the registry cannot be imported here (the runs then check them)."""
+    try:
+        from .manoeuvres import MANOEUVRES as REGISTRY
+    except ImportError:
+        return None
+    spec = REGISTRY.get(name)
+    return tuple(spec.defaults) if spec is not None else None
 
 
 def _config_error_key(msg: str, grid_where: str, manoeuvre: str) -> str:
@@ -437,6 +452,7 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
         "status": "running",
         "config": cfg.to_dict(),
         "campaign": dict(task.get("campaign", {})),
+        "worker": {"host": socket.gethostname(), "pid": os.getpid()},
         "seeds": {"seed": cfg.seed, "rng": "sha256(RunConfig.canonical_json) first 16 bytes, little-endian",
                   "config_sha256": digest},
     }
