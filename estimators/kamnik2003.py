@@ -127,14 +127,30 @@ def discrete_process(x, p: NominalParams, dt_s: float, substeps: int = 4) -> tup
     xk = _vec(x, _NX, "x").copy()
     phi_m = np.eye(_NX)
     h = dt_s / substeps
+    # eq. 17 coefficients, once per call (the stages below are process_rhs / process_jacobian inlined)
+    j = p.roll_inertia_about_axis_kg_m2
+    c_grav = p.sprung_mass_kg * p.g_mps2 * p.cg_to_roll_axis_m / j
+    c_ay = p.sprung_mass_kg * p.cg_to_roll_axis_m / j
+    c_k = p.roll_stiffness_nm_per_rad / j
+    c_c = p.roll_damping_nms_per_rad / j
+
+    def stage(xs: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        phi, dphi, _ax, dax, ay, day = xs
+        c, s = math.cos(phi), math.sin(phi)
+        f = np.array([dphi, c_grav * s + c_ay * ay * c - c_k * phi - c_c * dphi, dax, 0.0, day, 0.0])
+        a10, a11, a14 = c_grav * c - c_ay * ay * s - c_k, -c_c, c_ay * c
+        dm = np.zeros((_NX, _NX))               # A(x) @ ms, using A's sparsity
+        dm[0] = ms[1]
+        dm[1] = a10 * ms[0] + a11 * ms[1] + a14 * ms[4]
+        dm[2] = ms[3]
+        dm[4] = ms[5]
+        return f, dm
+
     for _ in range(substeps):
-        k1, l1 = process_rhs(xk, p), process_jacobian(xk, p) @ phi_m
-        x2, m2 = xk + 0.5 * h * k1, phi_m + 0.5 * h * l1
-        k2, l2 = process_rhs(x2, p), process_jacobian(x2, p) @ m2
-        x3, m3 = xk + 0.5 * h * k2, phi_m + 0.5 * h * l2
-        k3, l3 = process_rhs(x3, p), process_jacobian(x3, p) @ m3
-        x4, m4 = xk + h * k3, phi_m + h * l3
-        k4, l4 = process_rhs(x4, p), process_jacobian(x4, p) @ m4
+        k1, l1 = stage(xk, phi_m)
+        k2, l2 = stage(xk + 0.5 * h * k1, phi_m + 0.5 * h * l1)
+        k3, l3 = stage(xk + 0.5 * h * k2, phi_m + 0.5 * h * l2)
+        k4, l4 = stage(xk + h * k3, phi_m + h * l3)
         xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         phi_m = phi_m + (h / 6.0) * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
     return xk, phi_m
