@@ -94,6 +94,7 @@ __all__ = [
     "ARROW_M_PER_N",
     "TYRE_FORCE_RATE_HZ",
     "body_shapes",
+    "link_frames_V",
     "Shape",
     "LAYOUT_FILE",
     "load_layout",
@@ -275,43 +276,60 @@ class Shape:
     rotate_x_90: bool = False
 
 
-def body_shapes(vehicle: VehicleParams) -> dict[str, list[Shape]]:
-    """Primitives of each drawn link, sized from ``vehicle``, positioned in that link's frame.
+def link_frames_V(vehicle: VehicleParams) -> dict[str, tuple[float, float, float]]:
+    """Origin of each drawn link's frame in vehicle coordinates V at static ride (from point O,
+    ISO 8855), as the simulator's URDF places them (``testbed.urdf_gen.build_model``): the tractor's
+    at its sprung centre of mass, the trailer's at the kingpin, a wheel's at its centre. Every frame is
+    axis-aligned with V there, so a shape's offset in its link frame is a difference of V points."""
+    from .urdf_gen import build_model  # the one source of the link frames
 
-    Frame assumption (to agree with ``testbed.run``): the pose of ``tractor`` and ``trailer`` is the
-    sprung body's centre of mass with axes along the vehicle's (the frame PyBullet reports for a
-    link's inertia); a wheel's pose is its centre, axle along its y. Positions below are first built
-    from point O (ISO 8855, params.py) at static ride height and then shifted by the c.g.
+    model = build_model(vehicle)
+    names = ("tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES))
+    return {n: tuple(float(c) for c in model.link(n).frame_V) for n in names}
+
+
+def body_shapes(vehicle: VehicleParams) -> dict[str, list[Shape]]:
+    """Primitives of each drawn link, sized from ``vehicle``, positioned in that link's frame
+    (``link_frames_V``; the poses of ``RunResult.poses`` are those link frames in the world).
+
+    Shapes are built in V at static ride height (params.py gives heights there) and shifted by the
+    link frame's origin. Display-only dimensions that ``VehicleParams`` lacks are the ``_TRACTOR_*``
+    constants.
     """
     tr, tl = vehicle.tractor, vehicle.trailer
+    frames = link_frames_V(vehicle)
     shapes: dict[str, list[Shape]] = {}
 
-    # Tractor: a frame-rail slab over the full length and a cab block at the front.
-    cg_t = (tr.sprung_cg_x_m, 0.0, tr.sprung_cg_height_m)
-    # length_m centred between the front of the steer tyres and the back of the rear drive tyres
+    def rel(link: str, x: float, y: float, z: float) -> tuple[float, float, float]:
+        o = frames[link]
+        return (x - o[0], y - o[1], z - o[2])
+
+    # Tractor: a frame-rail slab over the full length and a cab block at the front; length_m centred
+    # between the front of the steer tyres and the back of the rear drive tyres.
     middle = 0.5 * (tr.steer.x_m + tr.steer.tyre.unloaded_radius_m + tr.drive2.x_m - tr.drive2.tyre.unloaded_radius_m)
-    front, rear = middle + 0.5 * tr.length_m, middle - 0.5 * tr.length_m
-    rel = lambda x, y, z, cg: (x - cg[0], y - cg[1], z - cg[2])  # noqa: E731
+    front = middle + 0.5 * tr.length_m
     shapes["tractor"] = [
-        Shape("cube", rel(0.5 * (front + rear), 0.0, _TRACTOR_FRAME_BOTTOM_M + 0.5 * _TRACTOR_FRAME_DEPTH_M, cg_t),
+        Shape("cube", rel("tractor", middle, 0.0, _TRACTOR_FRAME_BOTTOM_M + 0.5 * _TRACTOR_FRAME_DEPTH_M),
               (tr.length_m, _TRACTOR_FRAME_WIDTH_M, _TRACTOR_FRAME_DEPTH_M), (0.25, 0.25, 0.28, 1.0)),
-        Shape("cube", rel(front - 0.5 * _TRACTOR_CAB_LENGTH_M, 0.0, 0.5 * (_TRACTOR_CAB_BOTTOM_M + _TRACTOR_CAB_TOP_M), cg_t),
+        Shape("cube", rel("tractor", front - 0.5 * _TRACTOR_CAB_LENGTH_M, 0.0,
+                          0.5 * (_TRACTOR_CAB_BOTTOM_M + _TRACTOR_CAB_TOP_M)),
               (_TRACTOR_CAB_LENGTH_M, tr.width_m, _TRACTOR_CAB_TOP_M - _TRACTOR_CAB_BOTTOM_M), (0.80, 0.12, 0.10, 1.0)),
     ]
-    # Trailer: the van box, nose kingpin_setback ahead of the kingpin, floor at floor_height.
-    cg_s = (vehicle.trailer_cg_x_m, vehicle.trailer_cg_y_m, vehicle.trailer_cg_height_m)
+    # Trailer: the van box, its nose kingpin_setback ahead of the kingpin, its floor at floor_height;
+    # translucent so that the IMU frame and the trailer's arrows stay visible through it.
     nose = vehicle.fifth_wheel.x_m + tl.kingpin_setback_m
     shapes["trailer"] = [
-        Shape("cube", rel(nose - 0.5 * tl.length_m, 0.0, tl.floor_height_m + 0.5 * tl.body_height_m, cg_s),
+        Shape("cube", rel("trailer", nose - 0.5 * tl.length_m, 0.0, tl.floor_height_m + 0.5 * tl.body_height_m),
               (tl.length_m, tl.width_m, tl.body_height_m), (0.85, 0.86, 0.88, 0.55)),
     ]
-    # Wheels: one cylinder per tyre set (a dual set spans both tyres), axis along y.
+    # Wheels: a cylinder per tyre (two for a dual set, dual_spacing apart), axis along the axle (y).
     for axle in vehicle.axles:
-        width = axle.tyre.width_m + (axle.dual_spacing_m if axle.tyres_per_side == 2 else 0.0)
         d = 2.0 * axle.tyre.unloaded_radius_m
+        offsets = (0.0,) if axle.tyres_per_side == 1 else (0.5 * axle.dual_spacing_m, -0.5 * axle.dual_spacing_m)
         for side in ("l", "r"):
             shapes[f"wheel_{axle.name}_{side}"] = [
-                Shape("cylinder", (0.0, 0.0, 0.0), (d, d, width), (0.08, 0.08, 0.08, 1.0), rotate_x_90=True)]
+                Shape("cylinder", (0.0, dy, 0.0), (d, d, axle.tyre.width_m), (0.08, 0.08, 0.08, 1.0), rotate_x_90=True)
+                for dy in offsets]
     return shapes
 
 

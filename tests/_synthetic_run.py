@@ -115,11 +115,12 @@ def synthetic_from_config(cfg: RunConfig) -> RunResult:
 
     poses = {"time_s": t}
     c, s = np.cos(yaw), np.sin(yaw)
-    bodies = {"tractor": (veh.tractor.sprung_cg_x_m, 0.0, veh.tractor.sprung_cg_height_m, 0.5 * roll),
-              "trailer": (veh.trailer_cg_x_m, 0.0, veh.trailer_cg_height_m, roll)}
-    for axle in veh.axles:
-        for side, sgn in (("l", 1.0), ("r", -1.0)):
-            bodies[f"wheel_{axle.name}_{side}"] = (axle.x_m, sgn * axle.track_m / 2, axle.tyre.rolling_radius_m, 0.0)
+    # link frames as the URDF places them (tractor c.g., kingpin, wheel centres), rolled about x
+    from testbed.mcap_log import link_frames_V
+
+    frames = link_frames_V(veh)
+    bodies = {link: (*frames[link], 0.5 * roll if link == "tractor" else roll if link == "trailer" else 0.0)
+              for link in LINKS}
     for link in LINKS:
         bx, by, bz, broll = bodies[link]
         qx, qy, qz, qw = _quat_from_rpy(broll, np.zeros(n), yaw)

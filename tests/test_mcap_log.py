@@ -21,7 +21,8 @@ from estimators.base import SAMPLE_FIELDS  # noqa: E402
 from testbed.config import DEFAULT_ESTIMATORS  # noqa: E402
 from testbed.mcap_log import (ARROW_M_PER_N, ESTIMATE_FIELDS, ESTIMATOR_INPUT_FIELDS, TOPICS,  # noqa: E402
                               TYRE_FORCE_RATE_HZ, LogError, body_shapes, error_topic, estimate_topic,
-                              layout_topics, load_layout, read_run_log, write_run_log)
+                              layout_topics, link_frames_V, load_layout, read_run_log,
+                              write_run_log)
 from testbed.params import WHEEL_NAMES, default_vehicle  # noqa: E402
 
 VEHICLE = default_vehicle("full")
@@ -156,18 +157,24 @@ def test_scene_is_visible_and_sized_from_the_vehicle(log_bytes):
     box = ents["trailer"].cubes[0].size
     t = VEHICLE.trailer
     assert (box.x, box.y, box.z) == (t.length_m, t.width_m, t.body_height_m)
-    # the trailer box's nose is kingpin_setback ahead of the kingpin, in the frame at the c.g.
+    # the trailer's frame is at the kingpin (urdf_gen): the box's nose is kingpin_setback ahead of it,
+    # its floor floor_height above the road (the kingpin sits fifth_wheel.height_m up)
     c = ents["trailer"].cubes[0].pose.position
-    assert c.x + box.x / 2 == pytest.approx(VEHICLE.fifth_wheel.x_m + t.kingpin_setback_m - VEHICLE.trailer_cg_x_m,
-                                            abs=1e-12)
-    wheel = ents["wheel_drive1_l"].cylinders[0]
-    o = wheel.pose.orientation
-    axis = _rotate((o.x, o.y, o.z, o.w), [0.0, 0.0, 1.0])
-    np.testing.assert_allclose(np.abs(axis), [0, 1, 0], atol=1e-12)  # cylinder axis along the axle
+    assert c.x + box.x / 2 == pytest.approx(t.kingpin_setback_m, abs=1e-12)
+    assert c.z - box.z / 2 == pytest.approx(t.floor_height_m - VEHICLE.fifth_wheel.height_m, abs=1e-12)
+    frames = link_frames_V(VEHICLE)
+    assert frames["trailer"][0] == VEHICLE.fifth_wheel.x_m and frames["wheel_drive1_l"][0] == VEHICLE.tractor.drive1.x_m
     tyre, axle = VEHICLE.tractor.drive1.tyre, VEHICLE.tractor.drive1
-    assert wheel.size.x == 2 * tyre.unloaded_radius_m
-    assert wheel.size.z == pytest.approx(tyre.width_m + axle.dual_spacing_m)
-    assert set(body_shapes(VEHICLE)) >= {"tractor", "trailer"}
+    duals = ents["wheel_drive1_l"].cylinders
+    assert sorted(c.pose.position.y for c in duals) == [-axle.dual_spacing_m / 2, axle.dual_spacing_m / 2]
+    for wheel in duals:
+        o = wheel.pose.orientation
+        axis = _rotate((o.x, o.y, o.z, o.w), [0.0, 0.0, 1.0])
+        np.testing.assert_allclose(np.abs(axis), [0, 1, 0], atol=1e-12)  # cylinder axis along the axle
+        assert wheel.size.x == wheel.size.y == 2 * tyre.unloaded_radius_m
+        assert wheel.size.z == tyre.width_m
+    assert len(ents["wheel_steer_l"].cylinders) == 1
+    assert set(body_shapes(VEHICLE)) == set(ents)
 
 
 def test_tf_reproduces_the_poses(result, log_bytes):
