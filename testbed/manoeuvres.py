@@ -181,27 +181,25 @@ class Path:
             hi = int(np.searchsorted(self.s_m, s_hint_m + window_m, side="right"))
             lo, hi = max(0, min(lo, len(self.s_m) - 2)), max(min(hi, len(self.s_m)), lo + 2)
         xs, ys = self.x_m[lo:hi], self.y_m[lo:hi]
-        i = lo + int(np.argmin((xs - p[0]) ** 2 + (ys - p[1]) ** 2))
+        px, py = float(p[0]), float(p[1])
+        i = lo + int(np.argmin((xs - px) ** 2 + (ys - py) ** 2))
         best = None
+        last = len(self.s_m) - 1
         # The nearest sample's two segments; the first and last are extended as straight lines.
         for j in (i - 1, i):
-            if j < 0 or j + 1 >= len(self.s_m):
+            if j < 0 or j + 1 > last:
                 continue
-            a = np.array([self.x_m[j], self.y_m[j]])
-            b = np.array([self.x_m[j + 1], self.y_m[j + 1]])
-            d = b - a
-            seg = float(np.hypot(d[0], d[1]))
-            t = float(np.dot(p - a, d) / (seg * seg))
-            t_lo = -math.inf if j == 0 else 0.0
-            t_hi = math.inf if j + 2 == len(self.s_m) else 1.0
-            t = min(max(t, t_lo), t_hi)
-            q = a + t * d
-            r = p - q
-            dist = float(np.hypot(r[0], r[1]))
-            if best is None or dist < best[0]:
-                lat = float((d[0] * r[1] - d[1] * r[0]) / seg)
-                s = float(self.s_m[j] + t * (self.s_m[j + 1] - self.s_m[j]))
-                best = (dist, s, lat)
+            ax, ay = float(self.x_m[j]), float(self.y_m[j])
+            dx, dy = float(self.x_m[j + 1]) - ax, float(self.y_m[j + 1]) - ay
+            seg2 = dx * dx + dy * dy
+            t = ((px - ax) * dx + (py - ay) * dy) / seg2
+            t = min(max(t, -math.inf if j == 0 else 0.0), math.inf if j + 1 == last else 1.0)
+            rx, ry = px - (ax + t * dx), py - (ay + t * dy)
+            dist2 = rx * rx + ry * ry
+            if best is None or dist2 < best[0]:
+                lat = (dx * ry - dy * rx) / math.sqrt(seg2)
+                s = float(self.s_m[j]) + t * (float(self.s_m[j + 1]) - float(self.s_m[j]))
+                best = (dist2, s, lat)
         return best[1], best[2]
 
 

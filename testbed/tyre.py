@@ -39,6 +39,7 @@ Written as secant stiffnesses (F_x = κ · S_x(ρ)), the forces are finite and s
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -82,14 +83,20 @@ def _mf_secant(x, c: float, e: float):
     return np.where(x > 1e-8, _mf_shape(safe, c, e) / safe, c)
 
 
+@functools.lru_cache(maxsize=64)
 def _peak_x(c: float, e: float) -> float:
     """x = B s at the peak of the sine-atan curve: x − E (x − atan x) = tan(π / (2C))."""
     target = math.tan(math.pi / (2.0 * c))
     x = target
-    for _ in range(60):  # Newton on g(x) = (1 − E) x + E atan x − target; g' > 0 for E < 1
+    if not e < 1.0:
+        raise ValueError(f"Magic-Formula curvature factor E must be < 1, got {e!r}")
+    for _ in range(100):  # Newton on g(x) = (1 − E) x + E atan x − target; g' > 0 for E < 1
         g = (1.0 - e) * x + e * math.atan(x) - target
         dg = (1.0 - e) + e / (1.0 + x * x)
-        x -= g / dg
+        step = g / dg
+        x -= step
+        if abs(step) < 1e-15 * max(1.0, x):
+            break
     return x
 
 
@@ -171,6 +178,25 @@ def pure_lateral_force(fz_tyre_n, alpha_rad, tyre: TyreParams):
     return mu * fz * _mf_shape(by * np.asarray(alpha_rad, dtype=float), tyre.shape_factor_y, CURVATURE_FACTOR_Y)
 
 
+@functools.lru_cache(maxsize=32)
+def _constants(tyre: TyreParams) -> tuple[float, ...]:
+    """Per-tyre constants of ``tyre_forces`` (TyreParams is frozen and hashable)."""
+    mu_a = tyre.friction_peak * (1.0 + tyre.friction_load_sensitivity)
+    mu_b = tyre.friction_peak * tyre.friction_load_sensitivity
+    kx_a = tyre.slip_stiffness_per_load * (1.0 + tyre.slip_stiffness_load_sensitivity)
+    kx_b = tyre.slip_stiffness_per_load * tyre.slip_stiffness_load_sensitivity
+    ky_a, ky_b = tyre.cornering_k0_per_rad, tyre.cornering_k1_per_rad
+    return (1.0 / tyre.nominal_load_n, mu_a, mu_b, _MU_FLOOR * tyre.friction_peak,
+            kx_a, kx_b, _STIFF_FLOOR * tyre.slip_stiffness_per_load,
+            ky_a, ky_b, _STIFF_FLOOR * (ky_a - ky_b),
+            _peak_x(tyre.shape_factor_x, CURVATURE_FACTOR_X), _peak_x(tyre.shape_factor_y, CURVATURE_FACTOR_Y))
+
+
+def _secant(x, c: float, e: float):
+    """sin(C atan(x − E (x − atan x))) / x for x ≥ 0, with its limit C at 0."""
+    return np.divide(_mf_shape(x, c, e), x, out=np.full(np.shape(x), c), where=x > 1e-8)
+
+
 def tyre_forces(fz_n, kappa, alpha_rad, tyre: TyreParams, tyres_per_side=1):
     """Combined-slip forces (F_x, F_y) of a wheel (a tyre set) in its heading frame (N).
 
@@ -178,34 +204,32 @@ def tyre_forces(fz_n, kappa, alpha_rad, tyre: TyreParams, tyres_per_side=1):
     - ``fz_n``: normal load of the whole set (N); F_z ≤ 0 (wheel in the air) gives zero force.
     - ``kappa``: longitudinal slip (``longitudinal_slip``), ``alpha_rad``: slip angle (``slip_angle``),
       any finite values.
-    - ``tyres_per_side``: tyres in the set (1, or 2 for duals); each tyre carries F_z / n.
+    - ``tyres_per_side``: tyres in the set (1, or 2 for duals, int or array); each tyre carries F_z / n.
 
     Returns ``(fx_n, fy_n)`` arrays of the broadcast shape, |(F_x, F_y)| ≤ μ(F_z/n) F_z.
+    About 40 µs for 10 wheels (numpy on small arrays; no Python loop).
     """
-    fz, kap, alp, n = np.broadcast_arrays(np.asarray(fz_n, dtype=float), np.asarray(kappa, dtype=float),
-                                          np.asarray(alpha_rad, dtype=float),
-                                          np.asarray(tyres_per_side, dtype=float))
+    inv_fz0, mu_a, mu_b, mu_min, kx_a, kx_b, kx_min, ky_a, ky_b, ky_min, xpx, xpy = _constants(tyre)
+    n = np.asarray(tyres_per_side, dtype=float)
     if np.any(n < 1):
         raise ValueError(f"tyres_per_side must be >= 1, got {tyres_per_side!r}")
-    fz_set = np.maximum(fz, 0.0)
-    fz_t = fz_set / n
-    mu, bx, by = _b_factors(fz_t, tyre)
-    cx, cy = tyre.shape_factor_x, tyre.shape_factor_y
-    xpx = _peak_x(cx, CURVATURE_FACTOR_X)          # B_x κ_peak
-    xpy = _peak_x(cy, CURVATURE_FACTOR_Y)          # B_y α_peak
-    kappa_p = xpx / bx
+    fz_set = np.maximum(np.asarray(fz_n, dtype=float), 0.0)
+    kap = np.asarray(kappa, dtype=float)
+    tan_alpha = np.tan(np.clip(alpha_rad, -1.5, 1.5))   # |α| < π/2 from slip_angle; clip guards any input
+    r = fz_set * (inv_fz0 / n)                           # per-tyre load / F_z0
+    mu = np.maximum(mu_a - mu_b * r, mu_min)
+    bx = np.maximum(kx_a - kx_b * r, kx_min) / (tyre.shape_factor_x * mu)
+    by = np.maximum(ky_a - ky_b * r, ky_min) / (tyre.shape_factor_y * mu)
+    d = mu * fz_set                                      # D of the whole set
     tan_alpha_p = np.tan(xpy / by)
-    tan_alpha = np.tan(np.clip(alp, -1.5, 1.5))    # |α| < π/2 from slip_angle; clip guards any input
-    rho_x = kap / kappa_p
-    rho_y = tan_alpha / tan_alpha_p
-    rho = np.hypot(rho_x, rho_y)
+    rho = np.hypot(kap * (bx / xpx), tan_alpha / tan_alpha_p)   # |(κ/κ_peak, tan α / tan α_peak)|
     # F_x = κ · D B_x · shape(x)/x at x = B_x κ_eq, κ_eq = ρ κ_peak (the secant of the pure curve)
-    fx_set = kap * mu * fz_set * bx * _mf_secant(rho * xpx, cx, CURVATURE_FACTOR_X)
+    fx_set = kap * d * bx * _secant(rho * xpx, tyre.shape_factor_x, CURVATURE_FACTOR_X)
     # F_y = tan α · F_y0(α_eq) / tan α_eq,  α_eq = atan(ρ tan α_peak)
-    q = rho * tan_alpha_p                           # tan α_eq ≥ 0
+    q = rho * tan_alpha_p                                # tan α_eq ≥ 0
     alpha_eq = np.arctan(q)
-    secant_y = np.where(q > 1e-8, np.arctan(q) / np.where(q > 1e-8, q, 1.0), 1.0)  # α_eq / tan α_eq
-    fy_set = tan_alpha * mu * fz_set * by * _mf_secant(by * alpha_eq, cy, CURVATURE_FACTOR_Y) * secant_y
+    sec_tan = np.divide(alpha_eq, q, out=np.ones(np.shape(q)), where=q > 1e-8)   # α_eq / tan α_eq
+    fy_set = tan_alpha * d * by * _secant(by * alpha_eq, tyre.shape_factor_y, CURVATURE_FACTOR_Y) * sec_tan
     return fx_set, fy_set
 
 
