@@ -314,6 +314,14 @@ def test_layout_topics_exist_in_a_log_of_the_built_in_estimators():
     layout = load_layout()
     named = layout_topics(layout)
     assert named and named <= topics, sorted(named - topics)
+    # and every field a Plot reads is a field of its topic's message
+    first = {}
+    for _, ch, _, decoded in _messages(buf.getvalue()):
+        first.setdefault(ch.topic, decoded)
+    for panel, cfg in layout["configById"].items():
+        for p in cfg.get("paths", []):
+            topic, _, fld = p["value"].partition(".")
+            assert fld in {f.name for f in first[topic].DESCRIPTOR.fields}, (panel, p["value"])
     # what the brief asks the layout to show
     for name in DEFAULT_ESTIMATORS:
         assert estimate_topic(name) in named
