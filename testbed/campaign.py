@@ -60,6 +60,7 @@ folder. Tasks are the top-level function ``execute_run(task: dict)``; run and lo
 from __future__ import annotations
 
 import concurrent.futures as cf
+from concurrent.futures.process import BrokenProcessPool
 import hashlib
 import importlib
 import itertools
@@ -643,15 +644,22 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathL
         bar = tqdm(total=len(campaign.runs), initial=n_skipped, disable=None, unit="run",
                    desc=f"campaign {campaign.name}", dynamic_ncols=True)
     client = None
+    local = executor is None and scheduler is None
     own_executor = executor is None
-    if todo:
-        if executor is None and scheduler is not None:
-            client, executor = _dask_executor(scheduler)
-        elif executor is None:
-            executor = _local_executor(workers)
     try:
         if todo:
-            _execute(todo, executor, common, failed, bar, out)
+            if executor is None and scheduler is not None:
+                client, executor = _dask_executor(scheduler)
+            elif executor is None:
+                executor = _local_executor(workers)
+            broken = _execute(todo, executor, common, failed, bar, out, isolate_broken=local)
+            if broken:
+                # A worker process died (a crash in native code kills the whole pool, and every run
+                # in flight with it). Rerun those runs each in a pool of its own, so that a crash is
+                # charged to the run that caused it and to no other.
+                executor.shutdown(wait=True)
+                executor = None
+                _execute_isolated(broken, workers, common, failed, bar, out)
     except BaseException:
         # KeyboardInterrupt or a broken executor: stop submitting; what is on disk stays complete.
         if own_executor and executor is not None:
@@ -696,27 +704,64 @@ def _record_failure(out: Path, cfg: RunConfig, common: Mapping[str, Any], error:
         "config": cfg.to_dict(), "campaign": common.get("campaign", {})})
 
 
+def _done(cfg: RunConfig, fut: cf.Future, common, failed: dict[str, str], bar, out: Path) -> None:
+    try:
+        doc = fut.result()
+        status, error = doc.get("status"), doc.get("error", "")
+    except Exception as exc:  # the worker died or the task could not run at all
+        status, error = "failed", f"task did not complete: {_one_line(exc)}"
+        _record_failure(out, cfg, common, error)
+    if status != "ok":
+        failed[cfg.run_id] = error
+    if bar is not None:
+        bar.set_postfix(failed=len(failed), refresh=False)
+        bar.update(1)
+
+
 def _execute(todo: list[RunConfig], executor: cf.Executor, common: Mapping[str, Any],
-             failed: dict[str, str], bar, out: Path) -> None:
+             failed: dict[str, str], bar, out: Path, *, isolate_broken: bool = False) -> list[RunConfig]:
+    """Submit every run and record each as it completes. With ``isolate_broken``, runs whose future
+    failed because the process pool broke are returned (not recorded) for ``_execute_isolated``."""
     futures = {executor.submit(execute_run, {**common, "config": c.to_dict()}): c for c in todo}
+    broken: list[RunConfig] = []
     try:
         for fut in cf.as_completed(futures):
             cfg = futures[fut]
-            try:
-                doc = fut.result()
-                status, error = doc.get("status"), doc.get("error", "")
-            except Exception as exc:  # the worker died or the task could not run at all
-                status, error = "failed", f"task did not complete: {_one_line(exc)}"
-                _record_failure(out, cfg, common, error)
-            if status != "ok":
-                failed[cfg.run_id] = error
-            if bar is not None:
-                bar.set_postfix(failed=len(failed), refresh=False)
-                bar.update(1)
+            if isolate_broken and not fut.cancelled() and isinstance(fut.exception(), BrokenProcessPool):
+                broken.append(cfg)
+                continue
+            _done(cfg, fut, common, failed, bar, out)
     except BaseException:
         for fut in futures:
             fut.cancel()
         raise
+    order = {c.run_id: i for i, c in enumerate(todo)}
+    return sorted(broken, key=lambda c: order[c.run_id])
+
+
+def _execute_isolated(todo: list[RunConfig], workers: int | None, common: Mapping[str, Any],
+                      failed: dict[str, str], bar, out: Path) -> None:
+    """Each run in a single-process pool of its own, ``workers`` at a time."""
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    for i in range(0, len(todo), n):
+        batch = todo[i:i + n]
+        pools = [_local_executor(1) for _ in batch]
+        try:
+            futs = [(c, p.submit(execute_run, {**common, "config": c.to_dict()})) for c, p in zip(batch, pools)]
+            for cfg, fut in futs:
+                cf.wait([fut])
+                if isinstance(fut.exception(), BrokenProcessPool):
+                    error = "worker process died while running this run (a crash in native code?)"
+                    _record_failure(out, cfg, common, error)
+                    failed[cfg.run_id] = error
+                    if bar is not None:
+                        bar.set_postfix(failed=len(failed), refresh=False)
+                        bar.update(1)
+                else:
+                    _done(cfg, fut, common, failed, bar, out)
+        finally:
+            for p in pools:
+                p.shutdown(wait=True, cancel_futures=True)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -64,6 +64,13 @@ def failing_run(config: RunConfig) -> RunResult:
     return fake_run(config)
 
 
+def crashing_run(config: RunConfig) -> RunResult:
+    """Dies like a segfault in native code would: the worker process is gone, no exception."""
+    if config.loading == "half":
+        os._exit(11)
+    return fake_run(config)
+
+
 def fake_log(result: RunResult, vehicle, stream) -> None:
     stream.write(b"FAKE-MCAP " + result.config.canonical_json().encode())
 
@@ -346,6 +353,17 @@ def test_local_process_pool_with_fake_run(tmp_path):
     assert all(run_status(tmp_path, c) == "done" for c in camp.runs)
     pids = [json.loads((tmp_path / "runs" / f"{r}.json").read_text())["worker"]["pid"] for r in camp.run_ids]
     assert len(set(pids)) == 4 and os.getpid() not in pids       # one fresh process per run
+
+
+def test_worker_crash_is_charged_to_its_run_only(tmp_path):
+    camp = parse_campaign(FAKE_TOML.replace('["full", "half", "empty"]', '["full", "half"]')
+                          .replace("[60, 100]", "[60]"), "fake.toml")
+    out = run_campaign(camp, tmp_path, workers=2, run_fn="test_campaign:crashing_run",
+                       log_fn="test_campaign:fake_log", progress=False, report=False)
+    assert {rid for rid, _ in out.failed} == {"spiral-half-060", "dlc-half-060"}
+    assert all("worker process died" in err for _, err in out.failed)
+    assert run_status(tmp_path, camp.runs[0]) == "done" and run_status(tmp_path, camp.runs[2]) == "done"
+    assert json.loads((tmp_path / "runs" / "dlc-half-060.json").read_text())["status"] == "failed"
 
 
 def _dask_cluster():
