@@ -174,14 +174,15 @@ class RollPlaneModel:
             raise ValueError("RollPlaneModel: a rigid fifth wheel (infinite roll stiffness) must have zero lash")
 
     @classmethod
-    def from_vehicle(cls, vehicle: VehicleParams, *, dual_tyres: bool = False) -> "RollPlaneModel":
-        """The roll-plane description of a truth-model vehicle.
+    def from_vehicle(cls, vehicle: VehicleParams, *, dual_tyres: bool = True) -> "RollPlaneModel":
+        """The roll-plane description of a truth-model vehicle, with the geometry of ``testbed.urdf_gen``.
 
-        Each side of an axle is one tyre spring of stiffness ``side_vertical_stiffness_n_per_m`` at
-        ±track/2 (a dual set as one wheel, as in ``WHEEL_NAMES``), or with ``dual_tyres=True`` two tyre
-        springs ``dual_spacing_m`` apart. The unsprung c.g. is at the wheel centre, whose static height
-        is the unloaded radius minus the static tyre deflection; the roll centre is at
-        ``roll_centre_height_m`` above ground at static ride.
+        A dual set is two tyre springs ``dual_spacing_m`` apart, centred at ±track/2, as the URDF's
+        two collider spheres per dual wheel link; ``dual_tyres=False`` lumps each side into one spring
+        of ``side_vertical_stiffness_n_per_m`` at ±track/2 (it raises the full-load threshold by about
+        0.006 g: the outer dual tyre's longer lever after lift). The unsprung c.g. is at the wheel
+        centre, at the unloaded radius minus the static tyre deflection; the roll centre is at
+        ``roll_centre_height_m`` above ground at static ride (``urdf_gen.static_ride``).
         """
         if not isinstance(vehicle, VehicleParams):
             raise TypeError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
