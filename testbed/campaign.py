@@ -592,7 +592,19 @@ def _dask_executor(scheduler: Any):
     except ImportError:
         raise ConfigError("--scheduler needs Dask: pip install 'llt-testbed[dask]'") from None
     client = scheduler if isinstance(scheduler, Client) else Client(scheduler, timeout="10s")
-    return client, client.get_executor()
+    # pure=False: every submission is a new task, never a cached result of an identical earlier one.
+    return client, client.get_executor(pure=False)
+
+
+def _shutdown(executor: cf.Executor, *, cancel: bool) -> None:
+    """Shut an executor down; ``cancel``: drop the tasks not started and do not wait for the others."""
+    if cancel:
+        try:
+            executor.shutdown(wait=False, cancel_futures=True)
+        except TypeError:  # executors without cancel_futures (Dask's ClientExecutor cancels on wait=False)
+            executor.shutdown(wait=False)
+    else:
+        executor.shutdown(wait=True)
 
 
 def _local_executor(workers: int | None) -> cf.Executor:
@@ -663,14 +675,14 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathL
     except BaseException:
         # KeyboardInterrupt or a broken executor: stop submitting; what is on disk stays complete.
         if own_executor and executor is not None:
-            executor.shutdown(wait=False, cancel_futures=True)
+            _shutdown(executor, cancel=True)
             executor = None
         raise
     finally:
         if bar is not None:
             bar.close()
         if own_executor and executor is not None:
-            executor.shutdown(wait=True)
+            _shutdown(executor, cancel=False)
         if client is not None and not (scheduler is client):
             client.close()
 
