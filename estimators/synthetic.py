@@ -37,9 +37,12 @@ def wheel_speeds_from_slips(v_cg_mps: float, yaw_rate_radps: float, slip_l: floa
 
 
 def slip_for_friction(mu: float, p: NominalParams) -> float:
-    """The slip s ≥ 0 with μ(s) = mu ≥ 0 on the configured friction curve (which must rise on [0, 1])."""
+    """The slip s with μ(s) = mu on the configured friction curve (odd in s, eq. 7-8; it must rise on
+    [0, 1] and reach |mu| there)."""
     if mu == 0.0:
         return 0.0
+    if mu < 0.0:
+        return -slip_for_friction(-mu, p)
     return brentq(lambda s: p.friction(s) - mu, 0.0, 1.0, xtol=1e-16, rtol=4 * np.finfo(float).eps)
 
 
