@@ -11,7 +11,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import importlib.util
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -285,7 +284,7 @@ def test_resume_reruns_half_written_runs(tmp_path, fake_campaign):
 
 
 def test_failed_run_is_recorded_and_the_rest_complete(tmp_path, fake_campaign):
-    out = _run(fake_campaign, tmp_path, run_fn=failing_run, report=True)
+    out = _run(fake_campaign, tmp_path, run_fn=failing_run)
     failed_ids = {"spiral-half-060", "spiral-half-100", "dlc-half-060", "dlc-half-100"}
     assert {rid for rid, _ in out.failed} == failed_ids and out.exit_status == 1 and not out.ok
     doc = json.loads((tmp_path / "runs" / "dlc-half-060.json").read_text())
@@ -295,7 +294,6 @@ def test_failed_run_is_recorded_and_the_rest_complete(tmp_path, fake_campaign):
     assert not (tmp_path / "runs" / "dlc-half-060.mcap").exists()
     m = pd.read_csv(tmp_path / "metrics.csv")
     assert set(m["run_id"]) == set(fake_campaign.run_ids) - failed_ids
-    assert "dlc-half-060" in (tmp_path / "report.md").read_text()
     # A rerun retries the failed runs only.
     out = _run(fake_campaign, tmp_path)
     assert sorted(CALLS) == sorted(failed_ids) and out.ok

@@ -15,7 +15,7 @@ import pytest
 
 from testbed.metrics import METRIC_COLUMNS, TRUTH
 from testbed.params import LOADINGS
-from testbed.report import (MASS_LOADINGS, POSITION_LOADINGS, alarm_table, bootstrap_ci, comparison_table,
+from testbed.report import (POSITION_LOADINGS, alarm_table, bootstrap_ci, comparison_table,
                             figure_rms_bars, findings, paper_view, rollover_table, spearman, timecourse_cases,
                             write_report)
 
