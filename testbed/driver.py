@@ -21,8 +21,11 @@ Path follower (per call, ``dt_s`` after the previous one):
    at s_f + v·feedforward_preview_s (default 0: at the front axle; a kinematic bicycle's rear axle
    lags the front, so advancing the feed-forward made the lane-change errors worse). The feedback
    is the curvature 2 e_p / L_d² that closes e_p over L_d (the pure-pursuit law), times L. The
-   integral of the same feedback term (time constant ``integral_time_s``, bounded) removes the steady
-   error that the real vehicle's understeer and body slip leave.
+   integral term, −K 2 L e_y / L_d² integrated with time constant ``integral_time_s`` and bounded by
+   ``integral_limit_rad``, removes the steady lateral error that a real vehicle's understeer and body
+   slip leave (it integrates e_y, not e_p: body slip biases e_ψ, and zeroing e_p would leave
+   e_y = −L_d sin e_ψ). On a linear single-track truck model (about 1 deg/g understeer) the spiral
+   error falls from 0.4-1.3 m (integral of e_p) to 0.08-0.25 m at 40-100 km/h.
 5. Clip to ±max_steer_rad and limit the rate to ±max_steer_rate_radps (a driver or a steering robot
    cannot steer infinitely fast).
 
@@ -68,7 +71,7 @@ class PathFollower:
     def __init__(self, path: Path, wheelbase_m: float, *, lookahead_min_m: float = 8.0,
                  lookahead_time_s: float = 0.9, max_steer_rad: float = 0.6, max_steer_rate_radps: float = 0.8,
                  preview_gain: float = 1.0, feedforward_preview_s: float = 0.0,
-                 understeer_gradient_rad_s2_per_m: float = 0.0, integral_time_s: float = 4.0,
+                 understeer_gradient_rad_s2_per_m: float = 0.0, integral_time_s: float = 2.0,
                  integral_limit_rad: float = 0.05, search_window_m: float = 10.0) -> None:
         if not isinstance(path, Path):
             raise TypeError(f"path must be a testbed.manoeuvres.Path, got {type(path).__name__}")
@@ -142,7 +145,9 @@ class PathFollower:
         delta_ff = math.asin(max(-1.0, min(1.0, L * kappa_ff))) + self.understeer_gradient * v * v * kappa_ff
         delta_fb = -self.preview_gain * 2.0 * L * e_p / (ld * ld)
         if self.integral_time_s > 0 and v > 0.5:
-            self._integral_rad += delta_fb * dt_s / self.integral_time_s
+            # integrate the lateral error itself (not e_p): the real vehicle's body slip biases e_psi,
+            # and zeroing e_p would leave e_y = -L_d sin(e_psi)
+            self._integral_rad -= self.preview_gain * 2.0 * L * e_y / (ld * ld) * dt_s / self.integral_time_s
             lim = self.integral_limit_rad
             self._integral_rad = min(max(self._integral_rad, -lim), lim)
         cmd = delta_ff + delta_fb + self._integral_rad

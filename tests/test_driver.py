@@ -7,7 +7,8 @@ import pytest
 
 from testbed.driver import PathFollower, SpeedController
 from testbed.manoeuvres import Path, build_path
-from testbed.params import G_MPS2, default_vehicle
+from testbed.params import G_MPS2, TyreParams, default_vehicle
+from testbed.tyre import cornering_stiffness_per_load
 
 L = 5.5          # tractor wheelbase: steer axle (5.495 m) to the drive-tandem centre (0) [params]
 
@@ -50,6 +51,49 @@ def test_double_lane_change_peak_error_below_one_metre(kmh):
     t, e, d = bicycle(path, kmh, 10.0)
     assert np.abs(e).max() < 1.0                 # measured 0.10, 0.22, 0.43, 0.58 m (rate limit binds)
     assert np.abs(d).max() <= 0.6 + 1e-12
+
+
+def single_track(path, kmh, duration_s, *, dt=0.002, settle_s=2.0, **kw):
+    """Linear single-track (bicycle) model of a loaded rigid truck, to show the follower copes with tyre
+    slip, yaw inertia and understeer, none of which the kinematic model has.
+
+    20 t, 6 t on the steer axle and 14 t on the drive tandem, L = 5.5 m, I_z = m a b; axle cornering
+    stiffnesses from the truth tyre model at the static per-tyre loads (2 steer tyres, 8 drive tyres).
+    Understeer gradient m_f/C_f − m_r/C_r ≈ 1.7e-3 rad/(m/s²) (about 1 deg/g at the road wheels).
+    """
+    v = kmh / 3.6
+    m, m_f = 20000.0, 6000.0
+    b_ = L * m_f / m
+    a_ = L - b_
+    iz = m * a_ * b_
+    c_f = 2 * m_f * G_MPS2 / 2 * cornering_stiffness_per_load(m_f * G_MPS2 / 2, TyreParams())
+    c_r = (m - m_f) * G_MPS2 * cornering_stiffness_per_load((m - m_f) * G_MPS2 / 8, TyreParams())
+    f = PathFollower(path, L, **kw)
+    X, Y, psi, vy, r = -settle_s * v - a_, 0.0, 0.0, 0.0, 0.0
+    n = int(round((duration_s + settle_s) / dt))
+    t, e = np.empty(n), np.empty(n)
+    for k in range(n):
+        delta = f.steer_angle(np.array([X + a_ * math.cos(psi), Y + a_ * math.sin(psi)]), psi, v, dt)
+        f_f = c_f * (delta - (vy + a_ * r) / v)
+        f_r = -c_r * (vy - b_ * r) / v
+        vy += dt * ((f_f * math.cos(delta) + f_r) / m - v * r)
+        r += dt * (a_ * f_f * math.cos(delta) - b_ * f_r) / iz
+        psi += dt * r
+        X += dt * (v * math.cos(psi) - vy * math.sin(psi))
+        Y += dt * (v * math.sin(psi) + vy * math.cos(psi))
+        t[k], e[k] = k * dt - settle_s, f.last_lateral_error_m
+    return t, e
+
+
+@pytest.mark.parametrize("kmh", [40, 100])
+def test_holds_the_spiral_on_an_understeering_single_track_model(kmh):
+    path = build_path("spiral", kmh / 3.6, 15.0, 2.0)
+    t, e = single_track(path, kmh, 15.0)
+    assert np.all(np.isfinite(e))
+    assert np.abs(e[t > 3.0]).max() < 0.3          # measured 0.08 m at 40 km/h, 0.25 m at 100 km/h
+    t, e = single_track(build_path("dlc", 40 / 3.6, 10.0, 2.0), 40, 10.0)
+    assert np.abs(e).max() < 1.0                   # measured 0.31 m
+    assert abs(e[-1]) < 0.1                        # settled after the lane change
 
 
 def circle_path(radius_m: float) -> Path:
