@@ -95,9 +95,9 @@ def test_other_validity_reasons():
 
 
 def test_llt_beyond_the_range_is_never_valid():
-    # Same-sign friction gives |LLT_Ai| <= 1, so |LLT_Ai| > 1.5 needs opposite signs. A curve that goes
-    # negative at larger slip, mu(s) = 0.05 (1 - e^(-2000 s)) - 10 s, gives mu(1e-3) = +0.033 and
-    # mu(5.2e-3) = -0.002, hence LLT = 1.13 / beyond -- rejected.
+    # Same-sign friction gives |LLT_Ai| <= 1, so |LLT_Ai| > 1 needs opposite signs, which are rejected
+    # before the range test. A curve that goes negative at larger slip, mu(s) = 0.05 (1 - e^(-2000 s)) - 10 s,
+    # gives mu(1e-3) = +0.033 and mu(5.2e-3) = -0.002, hence LLT = 1.13: rejected as opposite friction.
     odd = dataclasses.replace(NominalParams(), friction_c1=0.05, friction_c2=2000.0, friction_c3=10.0)
     w_l, w_r = wheel_speeds_from_slips(20.0, 0.0, 0.001, 0.0052, odd)
     s = {"v_ref_mps": 20.0, "yaw_rate_tractor_radps": 0.0}
