@@ -1,0 +1,527 @@
+"""Physics validation of the simulator against closed forms: ``llt-testbed validate [--json FILE]``.
+
+Every check is a simulation with the real ``testbed.sim.Simulator`` (or ``testbed.run.simulate``)
+compared with a closed form of ``testbed.rollplane`` built from the same ``VehicleParams``:
+
+- **statics at rest** (each loading of the tilt set): |ΣF_z − m g| / m g ≤ 0.5 % (pybullet-facts.md:
+  the contact normal forces summed over every point of every wheel), and each axle group's load
+  (steer, drive tandem, trailer tandem) within 2 % of the lever rule (``rollplane.static_axle_loads``).
+- **steady turning** (ISO 14792-style, a very slow spiral at 0.005 g/s into a circle at 80 % of the
+  model's rollover threshold): the simulated LLT_B against ``rollplane.steady_state`` at the
+  simulator's own trailer lateral acceleration, relative error ≤ 5 % at every point from 20 % to 80 %
+  of the threshold.
+- **tilt table** (SAE J2180-style): at rest with Bullet's Coulomb friction holding the wheels
+  (``static_friction``), the gravity vector tilted about the vehicle's x axis, fast to 70 % of the
+  model's threshold, then at 0.5°/s; SRT = tan θ when |LLT_B| first reaches 0.99 (all uphill trailer
+  wheels at ~0 load). Checks: full load in [0.28, 0.40] g (vehicle-data.md section 3: 0.30–0.40 g
+  for a loaded tractor-semitrailer) and below the model's SSF; upward < full < downward; and each
+  tilt SRT within ``TILT_REL_TOL`` of ``rollplane.tilt_threshold_g`` at the same level 0.99.
+- **time step**: a 15 s double lane change at dt = 1 ms and 0.5 ms, r.m.s. difference of LLT_B on the
+  common 100 Hz output grid < 0.02.
+- **determinism**: the same configuration twice gives identical timeseries (exact equality).
+
+The checks are honest: no parameter or tolerance is tuned to make one pass. A failing check is a
+finding to report (e.g. a full-load SRT below the 0.28 g window comes from the truth model's
+parameters, see ``rollplane``), not something to hide.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from . import rollplane
+from .params import G_MPS2, LOADINGS, WHEEL_NAMES, VehicleParams, default_vehicle
+
+__all__ = [
+    "Check",
+    "ValidationReport",
+    "RestResult",
+    "TiltResult",
+    "SteadyPoint",
+    "rest_loads",
+    "tilt_test",
+    "steady_turn",
+    "dt_halving_rms",
+    "determinism_max_diff",
+    "run_validation",
+    "format_table",
+    "cli_validate",
+    "STATIC_SUM_TOL",
+    "STATIC_GROUP_TOL",
+    "STEADY_REL_TOL",
+    "TILT_REL_TOL",
+    "FULL_SRT_WINDOW_G",
+    "DT_RMS_TOL",
+]
+
+STATIC_SUM_TOL = 0.005
+"""|ΣF_z − m g| / m g at rest (pybullet-facts.md: check ΣF_z = m g to about 0.5 %)."""
+STATIC_GROUP_TOL = 0.02
+"""Axle-group load at rest against the lever rule, relative."""
+STEADY_REL_TOL = 0.05
+"""Steady-state LLT_B against the roll-plane model, relative, up to 80 % of the threshold."""
+TILT_REL_TOL = 0.03
+"""Tilt-test SRT against the roll-plane model's tilt threshold, relative. Budget: the 0.5°/s ramp lags
+the quasi-static response by about 2ζ/ω_n ≈ 0.15 s, 0.08° or 0.6 % of tan θ at 0.25; the lateral
+friction forces of a vehicle held by Coulomb friction are statically indeterminate between the axles
+(the model shares them as the normal loads, a uniform field's lever rule), and the soft contact's
+points of action sit about a tyre deflection below the wheel-centre-plus-radius geometry: together
+a few per cent at most, hence 3 %."""
+FULL_SRT_WINDOW_G = (0.28, 0.40)
+"""Tilt SRT window for the full load [lit: 0.30–0.40 g loaded; the issue's 0.28 lower bound]."""
+DT_RMS_TOL = 0.02
+"""R.m.s. LLT_B difference between dt = 1 ms and 0.5 ms on the 100 Hz grid."""
+LIFT_LEVEL = 0.99
+"""|LLT_B| that counts as lift of the uphill trailer wheels in the tilt test (and its model value)."""
+
+TILT_LOADINGS_QUICK = ("full", "upward", "downward")
+STEADY_LOADINGS_QUICK = ("full",)
+STEADY_LOADINGS_FULL = ("full", "upward", "half")
+STEADY_FRACTIONS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+STEADY_SPEED_KMH = 60.0
+STEADY_RATE_G_PER_S = 0.005
+DLC_SPEED_KMH = 80.0
+DLC_PARAMS: Mapping[str, float] = {"length_scale": 2.0}
+"""A lane change the full-load vehicle survives at 80 km/h (the ISO 3888-1 lengths doubled)."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Check:
+    """One validation check: the measured ``value``, the ``limit`` it is held to (readable, e.g.
+    ``"<= 0.005"``), and whether it passed."""
+
+    name: str
+    value: float
+    limit: str
+    passed: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        v = float(self.value)
+        return {"name": self.name, "value": v if math.isfinite(v) else None, "limit": self.limit,
+                "passed": bool(self.passed)}
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """All checks, the tilt-test SRT per loading (``srt_g``) and, beside it, the roll-plane model's
+    tilt threshold (``srt_model_g``, level 0.99), steady-turn threshold (``srt_steady_model_g``, LLT_B
+    = 1) and SSF; ``details`` holds the raw measurements (steady-state points, timings)."""
+
+    checks: tuple[Check, ...]
+    srt_g: Mapping[str, float]
+    srt_model_g: Mapping[str, float] = field(default_factory=dict)
+    srt_steady_model_g: Mapping[str, float] = field(default_factory=dict)
+    ssf: Mapping[str, float] = field(default_factory=dict)
+    details: Mapping[str, Any] = field(default_factory=dict)
+    wall_time_s: float = math.nan
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    def to_dict(self) -> dict[str, Any]:
+        def clean(d):
+            return {k: (float(v) if v is not None and math.isfinite(float(v)) else None) for k, v in d.items()}
+        return {"checks": [c.to_dict() for c in self.checks], "srt_g": clean(self.srt_g),
+                "srt_model_g": clean(self.srt_model_g), "srt_steady_model_g": clean(self.srt_steady_model_g),
+                "ssf": clean(self.ssf), "details": _jsonable(self.details), "wall_time_s": self.wall_time_s,
+                "passed": self.passed}
+
+
+def _jsonable(x):
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def _le(name: str, value: float, limit: float, fmt: str = ".4g") -> Check:
+    ok = math.isfinite(value) and value <= limit
+    return Check(name, float(value), f"<= {limit:{fmt}}", bool(ok))
+
+
+# --------------------------------------------------------------------------------------------------
+# Simulations
+# --------------------------------------------------------------------------------------------------
+def _simulator(vehicle: VehicleParams, dt_s: float, **kw):
+    from .sim import Simulator          # imported here: the model checks need no pybullet
+    return Simulator(vehicle, dt_s, **kw)
+
+
+def _group_loads(fz_n: np.ndarray) -> dict[str, float]:
+    fz = dict(zip(WHEEL_NAMES, np.asarray(fz_n, dtype=float)))
+    return {"steer": fz["steer_l"] + fz["steer_r"],
+            "drive": sum(fz[w] for w in ("drive1_l", "drive1_r", "drive2_l", "drive2_r")),
+            "trailer": sum(fz[w] for w in ("trailer1_l", "trailer1_r", "trailer2_l", "trailer2_r"))}
+
+
+@dataclass(frozen=True)
+class RestResult:
+    """Mean wheel loads at rest on level ground: total (N), per group (N) and their relative errors."""
+
+    fz_total_n: float
+    weight_n: float
+    group_n: Mapping[str, float]
+    group_model_n: Mapping[str, float]
+
+    @property
+    def total_rel_err(self) -> float:
+        return abs(self.fz_total_n - self.weight_n) / self.weight_n
+
+    @property
+    def group_rel_err(self) -> dict[str, float]:
+        return {g: abs(self.group_n[g] - self.group_model_n[g]) / self.group_model_n[g] for g in self.group_n}
+
+
+def _rest_from_samples(vehicle: VehicleParams, fz_samples: Sequence[np.ndarray]) -> RestResult:
+    fz = np.mean(np.asarray(fz_samples, dtype=float), axis=0)
+    return RestResult(float(np.sum(fz)), vehicle.weight_n, _group_loads(fz), rollplane.static_axle_loads(vehicle))
+
+
+def rest_loads(vehicle: VehicleParams, *, dt_s: float = 0.001, settle_s: float = 1.5, average_s: float = 0.25,
+               static_friction: float = 1.05) -> RestResult:
+    """Settle the vehicle at rest on level ground (Coulomb friction holding the wheels) and average
+    the wheel loads over the last ``average_s``."""
+    n_settle, n_avg = int(round(settle_s / dt_s)), int(round(average_s / dt_s))
+    samples = []
+    with _simulator(vehicle, dt_s, initial_speed_mps=0.0, static_friction=static_friction) as sim:
+        for i in range(n_settle):
+            sim.step()
+            if i >= n_settle - n_avg:
+                samples.append(np.array(sim.state().fz_n, dtype=float))
+    return _rest_from_samples(vehicle, samples)
+
+
+@dataclass(frozen=True)
+class TiltResult:
+    """Outcome of one tilt-table simulation: ``srt_g`` = tan θ at |LLT_B| ≥ ``level`` (nan if the
+    wheels never lifted before ``theta_max``), the rest loads from its settling phase, and the sim time."""
+
+    loading: str
+    srt_g: float
+    theta_deg: float
+    level: float
+    rest: RestResult
+    sim_time_s: float
+
+
+def _smoothstep(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def tilt_test(vehicle: VehicleParams, *, dt_s: float = 0.001, static_friction: float = 1.05,
+              settle_s: float = 1.5, fast_fraction: float = 0.7, fast_s: float = 3.0, dwell_s: float = 1.0,
+              slow_rate_deg_s: float = 0.5, level: float = LIFT_LEVEL, margin: float = 1.3,
+              downhill: str = "right") -> TiltResult:
+    """SAE J2180-style tilt test in simulation (module docstring).
+
+    Gravity in the world frame g_W = (0, ∓g sin θ, −g cos θ) (right side downhill for ``"right"``:
+    the side a left turn loads), θ raised smoothly to ``fast_fraction`` of the model's tan θ, held
+    ``dwell_s``, then raised at ``slow_rate_deg_s`` until |LLT_B| ≥ ``level`` or θ passes ``margin``
+    times the model's threshold angle. The first ``settle_s`` at θ = 0 also give the rest loads.
+    """
+    if downhill not in ("left", "right"):
+        raise ValueError(f"downhill must be 'left' or 'right', got {downhill!r}")
+    sign = 1.0 if downhill == "right" else -1.0
+    tan_model = rollplane.tilt_threshold_g(vehicle, level=level, downhill=downhill)
+    th_model = math.atan(tan_model)
+    th_fast = math.atan(fast_fraction * tan_model)
+    th_max = margin * th_model
+    rate = math.radians(slow_rate_deg_s)
+    n_settle, n_avg = int(round(settle_s / dt_s)), int(round(0.25 / dt_s))
+    samples = []
+    srt, theta_lift = math.nan, math.nan
+    with _simulator(vehicle, dt_s, initial_speed_mps=0.0, static_friction=static_friction) as sim:
+        for i in range(n_settle):
+            sim.step()
+            if i >= n_settle - n_avg:
+                samples.append(np.array(sim.state().fz_n, dtype=float))
+        rest = _rest_from_samples(vehicle, samples)
+        t = 0.0
+        prev_theta, prev_llt = 0.0, 0.0
+        while True:
+            t += dt_s
+            if t <= fast_s:
+                theta = th_fast * _smoothstep(t / fast_s)
+            elif t <= fast_s + dwell_s:
+                theta = th_fast
+            else:
+                theta = th_fast + rate * (t - fast_s - dwell_s)
+            if theta > th_max:
+                break
+            sim.set_gravity((0.0, -sign * G_MPS2 * math.sin(theta), -G_MPS2 * math.cos(theta)))
+            sim.step()
+            llt_b = sign * float(sim.state().llt_b)
+            if math.isfinite(llt_b) and llt_b >= level:
+                # interpolate the crossing between the last two steps
+                w = (level - prev_llt) / (llt_b - prev_llt) if llt_b != prev_llt else 1.0
+                theta_lift = prev_theta + min(max(w, 0.0), 1.0) * (theta - prev_theta)
+                srt = math.tan(theta_lift)
+                break
+            prev_theta, prev_llt = theta, llt_b
+        sim_time = settle_s + t
+    return TiltResult(vehicle.loading.name, srt, math.degrees(theta_lift), level, rest, sim_time)
+
+
+@dataclass(frozen=True)
+class SteadyPoint:
+    """One quasi-steady point of the steady-turn test: the simulator's trailer A_y and LLT_B (means
+    over a short window) and the model's LLT_B at that A_y."""
+
+    fraction: float
+    ay_mps2: float
+    llt_b_sim: float
+    llt_b_model: float
+
+    @property
+    def rel_err(self) -> float:
+        return abs(self.llt_b_sim - self.llt_b_model) / abs(self.llt_b_model)
+
+
+def steady_turn(loading: str, *, speed_kmh: float = STEADY_SPEED_KMH, rate_g_per_s: float = STEADY_RATE_G_PER_S,
+                fractions: Sequence[float] = STEADY_FRACTIONS, dt_s: float = 0.001, window_s: float = 0.5,
+                hold_s: float = 4.0) -> tuple[list[SteadyPoint], dict[str, Any]]:
+    """Slow left spiral at constant speed into a circle at the largest fraction of the model's rollover
+    threshold; at each fraction of the threshold, the mean trailer A_y and LLT_B over ``window_s``
+    around the time the (window-averaged) A_y reaches it, against ``rollplane.steady_state``.
+
+    The last point is the steady circle itself (mean over the last ``window_s`` of ``hold_s``).
+    Returns the points and a dict of run facts (sim time, rolled over).
+    """
+    from .config import RunConfig
+    from .run import simulate
+
+    vehicle = default_vehicle(loading)
+    srt = rollplane.rollover_threshold_g(vehicle)
+    top = max(fractions)
+    duration = 1.0 + top * srt / rate_g_per_s + hold_s
+    cfg = RunConfig(manoeuvre="spiral", loading=loading, speed_kmh=speed_kmh, duration_s=round(duration, 1),
+                    dt_s=dt_s, estimators=(),
+                    manoeuvre_params={"rate_g_per_s": rate_g_per_s, "lead_in_s": 1.0, "max_ay_g": top * srt})
+    res = simulate(cfg)
+    ts = res.timeseries
+    t = ts["time_s"].to_numpy(dtype=float)
+    ay = ts["ay_trailer_mps2"].to_numpy(dtype=float)
+    llt = ts["llt_b_true"].to_numpy(dtype=float)
+    n_win = max(1, int(round(window_s * cfg.output_rate_hz)))
+    kernel = np.ones(n_win) / n_win
+    ay_s = np.convolve(ay, kernel, mode="same")
+    llt_s = np.convolve(llt, kernel, mode="same")
+    points: list[SteadyPoint] = []
+    guess = None
+    for f in sorted(fractions):
+        if f == top:
+            sel = slice(len(t) - n_win, len(t))
+            a, l = float(np.mean(ay[sel])), float(np.mean(llt[sel]))
+        else:
+            target = f * srt * G_MPS2
+            valid = np.arange(len(t)) >= n_win        # the "same" convolution is biased at the start
+            idx = np.flatnonzero(valid & (ay_s >= target))
+            if idx.size == 0:
+                points.append(SteadyPoint(f, math.nan, math.nan, math.nan))
+                continue
+            i = int(idx[0])
+            a, l = float(ay_s[i]), float(llt_s[i])
+        st = rollplane.steady_state(vehicle, a, guess=guess)
+        guess = st.x
+        points.append(SteadyPoint(f, a, l, st.llt_b))
+    facts = {"sim_time_s": float(cfg.settle_s + cfg.duration_s), "rolled_over": bool(res.summary.get("rolled_over", False)),
+             "srt_model_g": srt, "speed_kmh": speed_kmh, "rate_g_per_s": rate_g_per_s}
+    return points, facts
+
+
+def _dlc_config(dt_s: float, duration_s: float):
+    from .config import RunConfig
+    return RunConfig(manoeuvre="dlc", loading="full", speed_kmh=DLC_SPEED_KMH, duration_s=duration_s, dt_s=dt_s,
+                     estimators=(), manoeuvre_params=dict(DLC_PARAMS))
+
+
+def dt_halving_rms(duration_s: float = 15.0) -> tuple[float, dict[str, Any]]:
+    """R.m.s. difference of LLT_B between dt = 1 ms and 0.5 ms on the common 100 Hz output grid.
+
+    Returns the r.m.s. and run facts (rollover flags, samples compared). The 1 ms run's result is also
+    returned in the facts under ``"_result_1ms"`` for reuse (determinism check)."""
+    from .run import simulate
+    a = simulate(_dlc_config(0.001, duration_s))
+    b = simulate(_dlc_config(0.0005, duration_s))
+    ta, tb = a.timeseries["time_s"].to_numpy(float), b.timeseries["time_s"].to_numpy(float)
+    n = min(len(ta), len(tb))
+    if n == 0 or np.max(np.abs(ta[:n] - tb[:n])) > 1e-9:
+        raise RuntimeError("dt halving: the two runs' output grids differ")
+    la = a.timeseries["llt_b_true"].to_numpy(float)[:n]
+    lb = b.timeseries["llt_b_true"].to_numpy(float)[:n]
+    ok = np.isfinite(la) & np.isfinite(lb)
+    rms = float(np.sqrt(np.mean((la[ok] - lb[ok]) ** 2))) if ok.any() else math.nan
+    facts = {"samples": int(ok.sum()), "rolled_over_1ms": bool(a.summary.get("rolled_over", False)),
+             "rolled_over_0p5ms": bool(b.summary.get("rolled_over", False)),
+             "max_abs_llt_b": float(np.nanmax(np.abs(la))) if ok.any() else math.nan,
+             "_result_1ms": a}
+    return rms, facts
+
+
+def determinism_max_diff(first=None, duration_s: float = 15.0) -> float:
+    """Simulate the lane-change configuration (again) and return the largest absolute difference of any
+    timeseries value from ``first`` (0.0 for bit-identical runs; inf if shapes, columns or NaN
+    positions differ)."""
+    from .run import simulate
+    cfg = _dlc_config(0.001, duration_s)
+    a = first if first is not None else simulate(cfg)
+    b = simulate(cfg)
+    x, y = a.timeseries, b.timeseries
+    if list(x.columns) != list(y.columns) or x.shape != y.shape:
+        return math.inf
+    worst = 0.0
+    for c in x.columns:
+        u, v = x[c].to_numpy(), y[c].to_numpy()
+        if u.dtype.kind in "fc" or v.dtype.kind in "fc":
+            u, v = u.astype(float), v.astype(float)
+            if not np.array_equal(np.isnan(u), np.isnan(v)):
+                return math.inf
+            m = ~np.isnan(u)
+            if m.any():
+                worst = max(worst, float(np.max(np.abs(u[m] - v[m]))))
+        elif not np.array_equal(u, v):
+            return math.inf
+    return worst
+
+
+# --------------------------------------------------------------------------------------------------
+# Orchestration
+# --------------------------------------------------------------------------------------------------
+def _log(progress: Callable[[str], None] | None, msg: str) -> None:
+    if progress is not None:
+        progress(msg)
+
+
+def run_validation(*, quick: bool = False, progress: Callable[[str], None] | None = None) -> ValidationReport:
+    """Run every check (``quick``: the subset the test suite affords: tilt and statics for full, upward
+    and downward, one steady-turn loading, a shorter lane change for dt halving and determinism)."""
+    t0 = time.perf_counter()
+    checks: list[Check] = []
+    details: dict[str, Any] = {"quick": quick, "timings_s": {}}
+    tilt_set = TILT_LOADINGS_QUICK if quick else tuple(LOADINGS)
+    steady_set = STEADY_LOADINGS_QUICK if quick else STEADY_LOADINGS_FULL
+    dlc_s = 8.0 if quick else 15.0
+
+    # --- model values ---------------------------------------------------------------------------
+    srt_model, srt_steady, ssf = {}, {}, {}
+    for name in tilt_set:
+        v = default_vehicle(name)
+        srt_model[name] = rollplane.tilt_threshold_g(v, level=LIFT_LEVEL)
+        srt_steady[name] = rollplane.rollover_threshold_g(v)
+        ssf[name] = rollplane.static_stability_factor(v)
+
+    # --- statics and tilt -------------------------------------------------------------------------
+    srt_sim: dict[str, float] = {}
+    tilt_details = {}
+    for name in tilt_set:
+        ts = time.perf_counter()
+        r = tilt_test(default_vehicle(name))
+        details["timings_s"][f"tilt[{name}]"] = time.perf_counter() - ts
+        srt_sim[name] = r.srt_g
+        tilt_details[name] = {"srt_g": r.srt_g, "theta_deg": r.theta_deg, "sim_time_s": r.sim_time_s,
+                              "rest_total_n": r.rest.fz_total_n, "weight_n": r.rest.weight_n,
+                              "rest_group_n": dict(r.rest.group_n), "model_group_n": dict(r.rest.group_model_n)}
+        checks.append(_le(f"rest[{name}] |sum Fz - m g| / m g", r.rest.total_rel_err, STATIC_SUM_TOL))
+        for g, e in r.rest.group_rel_err.items():
+            checks.append(_le(f"rest[{name}] {g} group load rel. error", e, STATIC_GROUP_TOL))
+        rel = abs(r.srt_g - srt_model[name]) / srt_model[name] if math.isfinite(r.srt_g) else math.nan
+        checks.append(_le(f"tilt[{name}] SRT vs model {srt_model[name]:.4f} g, rel. error", rel, TILT_REL_TOL))
+        _log(progress, f"tilt {name}: SRT {r.srt_g:.4f} g (model {srt_model[name]:.4f} g), "
+                       f"{details['timings_s'][f'tilt[{name}]']:.1f} s")
+    details["tilt"] = tilt_details
+    if "full" in srt_sim:
+        lo, hi = FULL_SRT_WINDOW_G
+        s = srt_sim["full"]
+        checks.append(Check("tilt[full] SRT (g) in window", s, f"[{lo}, {hi}]", bool(math.isfinite(s) and lo <= s <= hi)))
+        checks.append(Check("tilt[full] SRT (g) below the model's SSF", s, f"< {ssf['full']:.4f}",
+                            bool(math.isfinite(s) and s < ssf["full"])))
+    if all(k in srt_sim for k in ("upward", "full", "downward")):
+        gap = min(srt_sim["full"] - srt_sim["upward"], srt_sim["downward"] - srt_sim["full"])
+        checks.append(Check("tilt SRT order upward < full < downward (min gap, g)", gap, "> 0",
+                            bool(math.isfinite(gap) and gap > 0)))
+
+    # --- steady turning ---------------------------------------------------------------------------
+    steady_details = {}
+    for name in steady_set:
+        ts = time.perf_counter()
+        pts, facts = steady_turn(name)
+        details["timings_s"][f"steady[{name}]"] = time.perf_counter() - ts
+        errs = [p.rel_err for p in pts]
+        worst = max(errs) if errs and all(math.isfinite(e) for e in errs) else math.nan
+        steady_details[name] = {**facts, "points": [
+            {"fraction": p.fraction, "ay_g": p.ay_mps2 / G_MPS2, "llt_b_sim": p.llt_b_sim,
+             "llt_b_model": p.llt_b_model, "rel_err": p.rel_err} for p in pts]}
+        checks.append(_le(f"steady[{name}] max |LLT_B sim - model| / model, 0.2-0.8 SRT", worst, STEADY_REL_TOL))
+        _log(progress, f"steady {name}: worst rel. error {worst:.4f}, {details['timings_s'][f'steady[{name}]']:.1f} s")
+    details["steady"] = steady_details
+
+    # --- time step and determinism ----------------------------------------------------------------
+    ts = time.perf_counter()
+    rms, facts = dt_halving_rms(dlc_s)
+    first = facts.pop("_result_1ms")
+    details["timings_s"]["dt_halving"] = time.perf_counter() - ts
+    details["dt_halving"] = {**facts, "duration_s": dlc_s, "speed_kmh": DLC_SPEED_KMH, "params": dict(DLC_PARAMS)}
+    ok = math.isfinite(rms) and rms < DT_RMS_TOL
+    checks.append(Check(f"dt 1 ms vs 0.5 ms: r.m.s. LLT_B difference ({dlc_s:g} s DLC)", rms, f"< {DT_RMS_TOL}", bool(ok)))
+    _log(progress, f"dt halving: rms {rms:.5f}, {details['timings_s']['dt_halving']:.1f} s")
+    ts = time.perf_counter()
+    diff = determinism_max_diff(first, dlc_s)
+    details["timings_s"]["determinism"] = time.perf_counter() - ts
+    checks.append(Check("determinism: max |difference| of two identical runs", diff, "== 0", bool(diff == 0.0)))
+    _log(progress, f"determinism: max diff {diff:g}, {details['timings_s']['determinism']:.1f} s")
+
+    return ValidationReport(checks=tuple(checks), srt_g=srt_sim, srt_model_g=srt_model,
+                            srt_steady_model_g=srt_steady, ssf=ssf, details=details,
+                            wall_time_s=time.perf_counter() - t0)
+
+
+def format_table(report: ValidationReport) -> str:
+    """The readable table: one line per check (name, value, limit, pass/FAIL), then the SRT per loading."""
+    w = max(len(c.name) for c in report.checks) if report.checks else 10
+    lines = [f"{'check':<{w}}  {'value':>12}  {'limit':<16}  result", "-" * (w + 42)]
+    for c in report.checks:
+        v = f"{c.value:>12.5g}" if math.isfinite(c.value) else f"{'nan':>12}"
+        lines.append(f"{c.name:<{w}}  {v}  {c.limit:<16}  {'pass' if c.passed else 'FAIL'}")
+    lines.append("")
+    lines.append(f"{'loading':<14} {'tilt SRT (g)':>12} {'model tilt':>11} {'model turn':>11} {'SSF':>7}")
+    for name in report.srt_g:
+        def f(d):
+            x = d.get(name, math.nan)
+            return f"{x:.4f}" if math.isfinite(x) else "nan"
+        lines.append(f"{name:<14} {f(report.srt_g):>12} {f(report.srt_model_g):>11} "
+                     f"{f(report.srt_steady_model_g):>11} {f(report.ssf):>7}")
+    n_fail = sum(not c.passed for c in report.checks)
+    lines.append("")
+    lines.append(f"{len(report.checks) - n_fail} of {len(report.checks)} checks passed; wall time "
+                 f"{report.wall_time_s:.1f} s")
+    return "\n".join(lines)
+
+
+def cli_validate(args) -> int:
+    """``llt-testbed validate [--json FILE]``: print the table; 0 only if every check passes."""
+    quick = bool(getattr(args, "quick", False))
+    report = run_validation(quick=quick, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    print(format_table(report))
+    path = getattr(args, "json", None)
+    if path:
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(report.to_dict(), fh, indent=2)
+            fh.write("\n")
+    return 0 if report.passed else 1
