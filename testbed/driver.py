@@ -22,7 +22,8 @@ Path follower (per call, ``dt_s`` after the previous one):
    lags the front, so advancing the feed-forward made the lane-change errors worse). The feedback
    is the curvature 2 e_p / L_d² that closes e_p over L_d (the pure-pursuit law), times L. The
    integral term, −K 2 L e_y / L_d² integrated with time constant ``integral_time_s`` and bounded by
-   ``integral_limit_rad``, removes the steady lateral error that a real vehicle's understeer and body
+   ``integral_limit_rad``, and held while the steer angle or rate limit blocks it or while
+   |e_y| ≥ ``integral_band_m`` (anti-windup: large errors are transients, not bias), removes the steady lateral error that a real vehicle's understeer and body
    slip leave (it integrates e_y, not e_p: body slip biases e_ψ, and zeroing e_p would leave
    e_y = −L_d sin e_ψ). On a linear single-track truck model (about 1 deg/g understeer) the spiral
    error falls from 0.4-1.3 m (integral of e_p) to 0.08-0.25 m at 40-100 km/h.
@@ -65,14 +66,16 @@ class PathFollower:
 
     ``wheelbase_m``: steer axle to the drive-tandem centre (m). ``preview_gain`` K scales the feedback;
     ``understeer_gradient_rad_s2_per_m`` K_us adds K_us v² κ to the feed-forward (0: kinematic);
-    ``integral_time_s`` ≤ 0 disables the integral; ``integral_limit_rad`` bounds it.
+    ``integral_time_s`` ≤ 0 disables the integral; ``integral_limit_rad`` bounds it; it integrates only
+    while |e_y| < ``integral_band_m``.
     """
 
     def __init__(self, path: Path, wheelbase_m: float, *, lookahead_min_m: float = 8.0,
                  lookahead_time_s: float = 0.9, max_steer_rad: float = 0.6, max_steer_rate_radps: float = 0.8,
                  preview_gain: float = 1.0, feedforward_preview_s: float = 0.0,
                  understeer_gradient_rad_s2_per_m: float = 0.0, integral_time_s: float = 2.0,
-                 integral_limit_rad: float = 0.05, search_window_m: float = 10.0) -> None:
+                 integral_limit_rad: float = 0.1, integral_band_m: float = 0.5,
+                 search_window_m: float = 10.0) -> None:
         if not isinstance(path, Path):
             raise TypeError(f"path must be a testbed.manoeuvres.Path, got {type(path).__name__}")
         self.path = path
@@ -92,6 +95,7 @@ class PathFollower:
             raise ValueError(f"integral_time_s must be finite, got {integral_time_s!r}")
         self.integral_time_s = float(integral_time_s)
         self.integral_limit_rad = _positive("integral_limit_rad", integral_limit_rad, allow_zero=True)
+        self.integral_band_m = _positive("integral_band_m", integral_band_m)
         self.search_window_m = _positive("search_window_m", search_window_m)
         self.reset()
 
@@ -144,15 +148,22 @@ class PathFollower:
         # front-axle reference: a kinematic bicycle whose front axle runs on radius R steers sin δ = L/R
         delta_ff = math.asin(max(-1.0, min(1.0, L * kappa_ff))) + self.understeer_gradient * v * v * kappa_ff
         delta_fb = -self.preview_gain * 2.0 * L * e_p / (ld * ld)
-        if self.integral_time_s > 0 and v > 0.5:
+        step = self.max_steer_rate_radps * dt_s
+        integral = self._integral_rad
+        if self.integral_time_s > 0 and v > 0.5 and abs(e_y) < self.integral_band_m:
             # integrate the lateral error itself (not e_p): the real vehicle's body slip biases e_psi,
             # and zeroing e_p would leave e_y = -L_d sin(e_psi)
-            self._integral_rad -= self.preview_gain * 2.0 * L * e_y / (ld * ld) * dt_s / self.integral_time_s
-            lim = self.integral_limit_rad
-            self._integral_rad = min(max(self._integral_rad, -lim), lim)
-        cmd = delta_ff + delta_fb + self._integral_rad
+            d_int = -self.preview_gain * 2.0 * L * e_y / (ld * ld) * dt_s / self.integral_time_s
+            trial = min(max(integral + d_int, -self.integral_limit_rad), self.integral_limit_rad)
+            want = delta_ff + delta_fb + trial
+            # anti-windup: hold the integral while the steer angle or rate limit blocks its direction
+            blocked = ((want > self.max_steer_rad or want - self._delta_rad > step) and d_int > 0) or \
+                      ((want < -self.max_steer_rad or want - self._delta_rad < -step) and d_int < 0)
+            if not blocked:
+                integral = trial
+        self._integral_rad = integral
+        cmd = delta_ff + delta_fb + integral
         cmd = min(max(cmd, -self.max_steer_rad), self.max_steer_rad)
-        step = self.max_steer_rate_radps * dt_s
         self._delta_rad += min(max(cmd - self._delta_rad, -step), step)
         return self._delta_rad
 

@@ -17,9 +17,10 @@ defaults, ranges and sources (``shared/docs/manoeuvres.md``):
 | dlc | start_s | 2.0 | [0, 60] | straight at speed before the entry lane (ISO 3888-1) |
 | dlc | offset_m | 3.5 | (0, 10] | centre-line offset of the offset lane, to the LEFT |
 | dlc | length_scale | 1.0 | [0.5, 5] | stretches every section (1 = the standard) |
-| iso3888_2 | start_s, length_scale | 2.0, 1.0 | | as dlc |
+| dlc | peak_ay_g | 0 (off) | [0, 2] | instead: stretch so that the centre line peaks at this v² κ |
+| iso3888_2 | start_s, length_scale, peak_ay_g | 2.0, 1.0, 0 | | as dlc |
 | iso3888_2 | offset_m | 4.345 | (0, 10] | lanes 1 and 3 1 m apart: b1/2 + 1 + b3/2 (see below) |
-| nato_dlc | start_s, offset_m, length_scale | 2.0, 3.5, 1.0 | | 3.5 m offset assumed as ISO 3888-1 |
+| nato_dlc | start_s, offset_m, length_scale, peak_ay_g | 2.0, 3.5, 1.0, 0 | | 3.5 m offset assumed as ISO 3888-1 |
 | sine_lane_change | amplitude_g, frequency_hz, start_s | 0.15, 0.4, 2.0 | | ISO 14791 / SAE J2179 |
 
 Lane changes (ISO 3888-1 for W = 2.59 m: 15 m entry, 30 m transition, 25 m offset lane, 25 m
@@ -30,7 +31,11 @@ manoeuvre. (A half cosine has a curvature jump at each end.) The peak curvature 
 5.77 Δy / L² (at u = 0.21 and 0.79). Note how severe the standard is for a truck: at 80 km/h the 25 m
 return transition asks for 0.0323 1/m × (22.2 m/s)² ≈ 1.6 g on the centre line; the driver's preview
 cuts it, and runs above ~40 km/h are expected to roll over or leave the lanes (the paper marks rolled
-runs with "R"). ``length_scale`` gives a milder, stretched variant.
+runs with "R"). Centre-line peaks at 40 / 60 / 80 / 100 km/h: 0.40 / 0.90 / 1.60 / 2.49 g (the
+kinematic follower, cutting the corners, drives 0.28 / 0.53 / 1.0 / 1.7 g). The paper's trailer
+accelerations stayed within about ±0.4 g, so its lane change was milder than the standard at speed:
+``length_scale`` stretches the sections, and ``peak_ay_g`` (e.g. 0.35) picks the stretch that gives
+the same centre-line peak at every speed.
 
 ISO 3888-2 (12 / 13.5 / 11 / 12.5 / 12 m): lane widths b1 = 1.1 W + 0.25 = 3.099 m, b3 = W + 1 = 3.59 m,
 the near edge of lane 3 1 m to the left of the far edge of lane 1, so the centre offset is
@@ -60,6 +65,7 @@ __all__ = [
     "ManoeuvreSpec",
     "MANOEUVRES",
     "build_path",
+    "lane_change_scale",
     "SAMPLE_SPACING_M",
     "VEHICLE_WIDTH_M",
 ]
@@ -410,27 +416,69 @@ _ISO3888_2 = [("entry lane", 12.0), ("transition 1", 13.5), ("offset lane", 11.0
               ("exit lane", 12.0)]
 _NATO = [("entry lane", 15.0), ("transition 1", 28.6), ("offset lane", 25.0), ("transition 2", 28.6),
          ("exit lane", 15.0)]
-_LC_RANGES = {"start_s": (0.0, 60.0, False), "offset_m": (0.0, 10.0, True), "length_scale": (0.5, 5.0, False)}
+_LC_RANGES = {"start_s": (0.0, 60.0, False), "offset_m": (0.0, 10.0, True), "length_scale": (0.5, 5.0, False),
+              "peak_ay_g": (0.0, 2.0, False)}
+# Peak of the quintic smooth step's second derivative, and its first derivative there:
+# y'' = Δy/L² · 60 u (1 − u)(1 − 2u) peaks at u* = (3 − √3)/6 with 10/√3 = 5.7735; y'(u*) = Δy/L · 30 u*²(1 − u*)² = 5/6.
+_Q2_PEAK = 10.0 / math.sqrt(3.0)
+_Q1_AT_PEAK = 5.0 / 6.0
 
 
-def _dlc_builder(sections):
+def _peak_curvature(sections, offsets, scale: float) -> float:
+    """Largest centre-line curvature of the transitions at a length scale (closed form)."""
+    k, lane = 0.0, 0
+    for lab, L in sections:
+        if "transition" in lab:
+            dy = abs(offsets[lane + 1] - offsets[lane])
+            Ls = L * scale
+            k = max(k, _Q2_PEAK * dy / Ls ** 2 / (1.0 + (_Q1_AT_PEAK * dy / Ls) ** 2) ** 1.5)
+            lane += 1
+    return k
+
+
+def lane_change_scale(sections, offsets, speed_mps: float, peak_ay_g: float) -> float:
+    """The length scale at which the centre line's peak lateral acceleration v² κ_max is ``peak_ay_g``."""
+    target = peak_ay_g * G_MPS2 / speed_mps ** 2
+    lo, hi = 1e-3, 1e3                 # κ_max falls monotonically with the scale: bisection
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if _peak_curvature(sections, offsets, mid) > target:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
+
+
+def _dlc_builder(name, sections):
     def build(v: float, length_m: float, p: Mapping[str, float]) -> _Forward:
-        scaled = [(lab, L * p["length_scale"]) for lab, L in sections]
-        return _lane_change_path(v, length_m, scaled, [0.0, p["offset_m"], 0.0], p["start_s"] * v)
+        offsets = [0.0, p["offset_m"], 0.0]
+        scale = p["length_scale"]
+        if p["peak_ay_g"] > 0:
+            if scale != 1.0:
+                raise ManoeuvreError(f"manoeuvre {name!r}: give either length_scale or peak_ay_g, not both")
+            scale = lane_change_scale(sections, offsets, v, p["peak_ay_g"])
+            if not 0.2 <= scale <= 20.0:
+                raise ManoeuvreError(f"manoeuvre {name!r} parameter peak_ay_g {p['peak_ay_g']!r} needs a length "
+                                     f"scale of {scale:.3g} at {v:.3g} m/s, outside [0.2, 20]")
+        scaled = [(lab, L * scale) for lab, L in sections]
+        return _lane_change_path(v, length_m, scaled, offsets, p["start_s"] * v)
     return build
 
 
-_register("dlc", {"start_s": 2.0, "offset_m": 3.5, "length_scale": 1.0}, _LC_RANGES,
+_LC_DEFAULTS = {"start_s": 2.0, "offset_m": 3.5, "length_scale": 1.0, "peak_ay_g": 0.0}
+_register("dlc", _LC_DEFAULTS, _LC_RANGES,
           "ISO 3888-1 double lane change (W = 2.59 m): 15 m entry lane, 30 m transition, 25 m offset "
           "lane 3.5 m to the LEFT, 25 m transition, 15 + 15 m exit lane; quintic transitions; start_s "
-          "of straight at speed before the entry lane.")(_dlc_builder(_ISO3888_1))
-_register("iso3888_2", {"start_s": 2.0, "offset_m": 4.345, "length_scale": 1.0}, _LC_RANGES,
+          "of straight at speed before the entry lane. peak_ay_g > 0 stretches every section so that "
+          "the centre line's peak lateral acceleration at speed is that value.")(_dlc_builder("dlc", _ISO3888_1))
+_register("iso3888_2", {**_LC_DEFAULTS, "offset_m": 4.345}, _LC_RANGES,
           "ISO 3888-2 obstacle avoidance: 12 / 13.5 / 11 / 12.5 / 12 m; lane 3 1 m left of lane 1, "
-          "centre offset b1/2 + 1 + b3/2 = 4.345 m for W = 2.59 m; quintic transitions.")(_dlc_builder(_ISO3888_2))
-_register("nato_dlc", {"start_s": 2.0, "offset_m": 3.5, "length_scale": 1.0}, _LC_RANGES,
+          "centre offset b1/2 + 1 + b3/2 = 4.345 m for W = 2.59 m; quintic transitions.")(
+    _dlc_builder("iso3888_2", _ISO3888_2))
+_register("nato_dlc", _LC_DEFAULTS, _LC_RANGES,
           "NATO AVTP 03-160 double lane change for heavy trucks: 15 m lane, 28.6 m transition, 25 m "
           "lane, 28.6 m transition, 15 m lane; offset 3.5 m to the LEFT (assumed, as ISO 3888-1).")(
-    _dlc_builder(_NATO))
+    _dlc_builder("nato_dlc", _NATO))
 
 
 @_register(

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from testbed.driver import PathFollower, SpeedController
-from testbed.manoeuvres import Path, build_path
+from testbed.manoeuvres import MANOEUVRES, Path, build_path
 from testbed.params import G_MPS2, TyreParams, default_vehicle
 from testbed.tyre import cornering_stiffness_per_load
 
@@ -94,6 +94,19 @@ def test_holds_the_spiral_on_an_understeering_single_track_model(kmh):
     t, e = single_track(build_path("dlc", 40 / 3.6, 10.0, 2.0), 40, 10.0)
     assert np.abs(e).max() < 1.0                   # measured 0.31 m
     assert abs(e[-1]) < 0.1                        # settled after the lane change
+
+
+@pytest.mark.parametrize("name", list(MANOEUVRES))
+def test_follows_every_registered_manoeuvre(name):
+    # Contract over the registry at 60 km/h. ISO 3888-2 (a car test) asks for more steer than a
+    # truck's 0.6 rad at any speed (κ = 0.16 1/m at 40 km/h): it may leave the path, but stays bounded.
+    kmh = 60
+    path = build_path(name, kmh / 3.6, 10.0, 2.0)
+    t, e, d = bicycle(path, kmh, 10.0)
+    assert np.all(np.isfinite(e)) and np.all(np.abs(d) <= 0.6 + 1e-12)
+    assert np.abs(e).max() < (3.0 if name == "iso3888_2" else 1.0)
+    # back on the path at the end (ISO 3888-2: still settling from its 2 m excursion, 1 s time constant)
+    assert abs(e[-1]) < (0.2 if name == "iso3888_2" else 0.05)
 
 
 def circle_path(radius_m: float) -> Path:

@@ -69,6 +69,19 @@ def test_dlc_offset_and_lane_geometry():
     assert k2.min() == pytest.approx(-c * 3.5 / 25 ** 2, rel=0.05)
 
 
+@pytest.mark.parametrize("name", ["dlc", "nato_dlc"])
+def test_lane_change_stretched_to_a_peak_lateral_acceleration(name):
+    for kmh in (40, 60, 80, 100):
+        v = kmh / 3.6
+        p = build_path(name, v, 15.0, 2.0, {"peak_ay_g": 0.35})
+        # the closed form takes the peak at the smooth step's u* = 0.211; the slope term moves the true
+        # peak of y''/(1+y'²)^1.5 slightly, by < 0.1 %
+        assert v ** 2 * np.abs(p.curvature_per_m).max() / G_MPS2 == pytest.approx(0.35, rel=1e-3)
+        assert p.y_m.max() == pytest.approx(3.5)
+    with pytest.raises(ManoeuvreError, match="either length_scale or peak_ay_g"):
+        build_path(name, 20.0, 15.0, 2.0, {"peak_ay_g": 0.35, "length_scale": 2.0})
+
+
 def test_other_lane_changes():
     v = 80 / 3.6
     p = build_path("iso3888_2", v, 15.0, 2.0)
