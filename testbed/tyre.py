@@ -39,8 +39,8 @@ Written as secant stiffnesses (F_x = κ · S_x(ρ)), the forces are finite and s
 Resulting curve at F_z0 = 29.9 kN (``TyreParams`` defaults): μ_x(1 %) = 0.063, F_y = 0.53 F_z at 5°,
 0.85 F_z at 10°; peaks at κ = 0.40 and α = 32.5° (E = 0 with C_x = 1.65, C_y = 1.30 puts the peak at
 B s = tan(π/2C)). That is rounder and later-peaking than real truck tyres: the FEDA .tir
-(Chrono ``335_65R22_5_G275MSA``, MF 5.2) has C_x = 1.40, E_x = −4.5 (peak near κ = 0.19) and a
-saturating lateral fit (C_y = 0.55: 0.45 F_z at 5°, 0.62 F_z at 10°). In the manoeuvres here drive slip
+(Chrono ``335_65R22_5_G275MSA_95psi.tir``, MF-Tyre 5.0) has C_x = 1.40, E_x = −4.5 (peak near κ = 0.19) and a
+saturating lateral fit (C_y = 0.55: about 0.45 F_z at 5°, 0.62 F_z at 10°). In the manoeuvres here drive slip
 stays below ~1 % and slip angles below ~5°, where the curve is set by the fitted stiffnesses; the
 difference matters only at the friction limit, which the loaded trailer's rollover threshold
 (0.3-0.4 g) keeps us away from.
