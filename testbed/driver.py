@@ -22,10 +22,10 @@ Path follower (per call, ``dt_s`` after the previous one):
    lags the front, so advancing the feed-forward made the lane-change errors worse). The feedback
    is the curvature 2 e_p / L_d² that closes e_p over L_d (the pure-pursuit law), times L. The
    integral term, −K 2 L e_y / L_d² integrated with time constant ``integral_time_s`` and bounded by
-   ``integral_limit_rad``, and held while the steer angle or rate limit blocks it or while
-   |e_y| ≥ ``integral_band_m`` (anti-windup: large errors are transients, not bias), removes the steady lateral error that a real vehicle's understeer and body
-   slip leave (it integrates e_y, not e_p: body slip biases e_ψ, and zeroing e_p would leave
-   e_y = −L_d sin e_ψ). On a linear single-track truck model (about 1 deg/g understeer) the spiral
+   ``integral_limit_rad``, removes the steady lateral error that a real vehicle's understeer and body
+   slip leave. It integrates e_y, not e_p: body slip biases e_ψ, and zeroing e_p would leave
+   e_y = −L_d sin e_ψ. Anti-windup: it is held while the steer angle or rate limit blocks it and
+   while |e_y| ≥ ``integral_band_m`` (large errors are transients, not bias). On a linear single-track truck model (about 1 deg/g understeer) the spiral
    error falls from 0.4-1.3 m (integral of e_p) to 0.08-0.25 m at 40-100 km/h.
 5. Clip to ±max_steer_rad and limit the rate to ±max_steer_rate_radps (a driver or a steering robot
    cannot steer infinitely fast).
@@ -46,7 +46,7 @@ import math
 import numpy as np
 
 from .manoeuvres import Path
-from .params import G_MPS2, VehicleParams
+from .params import VehicleParams
 
 __all__ = ["PathFollower", "SpeedController"]
 

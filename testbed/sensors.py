@@ -45,13 +45,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
 
-from estimators.base import SAMPLE_FIELDS, wheel_speed_field
+from estimators.base import wheel_speed_field
 from .params import G_MPS2, WHEEL_NAMES
 
 __all__ = ["SensorInput", "SensorProfile", "SENSOR_PROFILES", "SensorModel", "specific_force_B",
