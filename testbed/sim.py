@@ -1,0 +1,719 @@
+"""The PyBullet tractor-semitrailer: one object owns one physics client and steps the truth model.
+
+Describe, hold, step (style.md): ``VehicleParams`` → URDF (``testbed.urdf_gen``) → ``Simulator`` (the
+mutable state, inside PyBullet) → ``Simulator.step(steer, drive torque)``; ``Simulator.state()`` returns
+a frozen ``SimState`` snapshot. Frames and signs: ``shared/docs/conventions.md`` (ISO 8855, world z up,
+quaternions (x, y, z, w), LLT > 0 in a left turn).
+
+Every trap of ``shared/docs/pybullet-facts.md`` is handled, plus three more found here (pinned in
+``tests/test_pybullet_facts.py``):
+
+- own client (``p.connect(p.DIRECT)``), ``numSubSteps=0``, ``fixedTimeStep=dt``;
+- ``URDF_USE_INERTIA_FROM_FILE`` (without it PyBullet replaces every URDF inertia by one computed from
+  the collision shapes: a link with no collider gets ~1e-3 kg m²);
+- ``changeDynamics`` is called with ONE property per call and read back: a call that also passes
+  ``maxJointVelocity`` silently drops its other settings (contact stiffness, friction), and
+  ``lateralFriction`` passed with ``linearDamping`` is dropped too;
+- zero linear/angular damping on every link; velocity motors disabled once (force 0);
+  ``maxJointVelocity`` raised; wheel lateral/spinning/rolling friction 0; ``contactStiffness`` /
+  ``contactDamping`` per collider sphere from ``TyreParams`` (one sphere = one tyre);
+- normal forces summed over every contact point of a wheel link, every step; tyre forces applied at the
+  contact point in ``WORLD_FRAME`` every step; joint torques re-sent every step.
+
+Per step, in this order (``step``):
+
+1. batched queries: ``getJointStates`` (spin, roll, fifth-wheel roll joints), ``getLinkStates`` (the ten
+   wheel links and the trailer, with velocities), ``getContactPoints(vehicle, ground)``;
+2. normal force and centre of pressure per wheel (contacts of the last step; the contact point is moved
+   by the hub's motion over that step);
+3. tyre kinematics, vectorised over the 10 wheels: velocity of the wheel carrier (wheel without its
+   spin) at the contact point, in the wheel heading frame (x = spin axis × road normal) → κ, α
+   (``testbed.tyre``);
+4. ``tyre_forces`` → ``applyExternalForce`` at the contact points;
+5. suspension roll spring/damper on each roll joint, fifth-wheel roll coupling with lash
+   (``testbed.suspension``);
+6. drive torque, equal on the four drive wheels (open and inter-axle differentials), and rolling
+   resistance on every wheel, as spin-joint torques; their reactions on the axle housings are routed
+   where the hardware sends them: the drive reaction to the tractor frame (torque rods, engine mount),
+   the rolling-resistance moment to the road (so a walking-beam bogie is not wound up by either);
+7. steering: the two steer joints position-controlled to the Ackermann angles of the driver's
+   bicycle angle (re-sent only when it changes; a position motor persists);
+8. aerodynamic drag on the tractor at ``AeroParams.centre_height_m``;
+9. ``stepSimulation``.
+
+Tyre model off (``static_friction`` given): Bullet's Coulomb friction with that μ holds the wheels,
+whose spin joints are braked; no tyre, rolling-resistance or drive forces act (a tilt table at rest).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+import pybullet as p
+
+from .params import G_MPS2, WHEEL_NAMES, VehicleParams
+from .suspension import fifth_wheel_roll_torque_nm, open_differential_torques_nm, roll_spring_torque_nm
+from .truth import llt_units
+from .tyre import longitudinal_slip, rolling_resistance_torque_nm, slip_angle, tyre_forces
+from .urdf_gen import (AXLE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
+                       TRAILER_LINK, WHEEL_LINKS, build_model, imu_position_V_m, urdf_xml)
+
+__all__ = [
+    "SimulationError",
+    "SimState",
+    "Simulator",
+    "DRAWN_LINKS",
+    "SLIP_V_MIN_MPS",
+    "CONTACT_BREAKING_THRESHOLD_M",
+    "ackermann_angles",
+    "quat_to_matrix",
+    "euler_zyx",
+    "sensor_input",
+]
+
+SLIP_V_MIN_MPS = 3.0
+"""Regularising speed of the slip definitions (κ, α), m/s. The tyre forces are computed explicitly
+(from the state before the step), so the spin mode of a wheel, dω/dt ∝ −C_κ r² ω / (I max(|v|, v_min)),
+is stable only while dt C_κ r² / (I v_min) < 2; for the 1 ms step that needs v_min ≳ 1.2–2.3 m/s
+(drive, trailer, steer wheels at their static loads). 3 m/s keeps the worst wheel at 0.8. Above
+3 m/s (11 km/h: every manoeuvre speed) it changes nothing."""
+
+CONTACT_BREAKING_THRESHOLD_M = 0.1
+"""Bullet's contact breaking threshold (m; default 0.02). A rolling sphere's new contact point lies
+v·dt from the last one on the sphere; while that is beyond the threshold (v > 20 m/s at 1 ms) the
+persistent manifold keeps adding points, up to 4 per sphere, and ``stepSimulation`` cost 3.4× more
+(72 instead of 18 contacts, measured at 22 m/s). 0.1 m keeps one point per sphere up to v·dt = 0.1 m.
+It is a process-wide Bullet global, so every ``Simulator`` sets the same value."""
+
+DRAWN_LINKS: tuple[str, ...] = (TRACTOR_LINK, TRAILER_LINK, *WHEEL_LINKS.values(), *AXLE_LINKS.values())
+"""Links whose world poses (centre-of-mass frames) are logged: the two sprung bodies, the ten wheels
+and the five axles."""
+
+_SOLVER_ITERATIONS = 50
+_MAX_JOINT_VELOCITY = 1000.0                 # rad/s; PyBullet's default cap is 100
+_STEER_MAX_TORQUE_NM = 1.0e5
+_STEER_POSITION_GAIN = 0.1                   # error closes by 10 % per step: a 10 ms steering actuator
+_BRAKE_TORQUE_NM = 1.0e5                     # static-friction mode: parked with the brakes on
+_GROUND_FRICTION = 1.0                       # combined friction = product: the wheel's μ decides
+
+
+class SimulationError(RuntimeError):
+    """The physics state became invalid (non-finite) or a query failed: a divergence, not an outcome."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Small pure helpers
+# --------------------------------------------------------------------------------------------------
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix (3, 3) (body → world) of a quaternion (x, y, z, w); (..., 4) → (..., 3, 3)."""
+    q = np.asarray(q, dtype=float)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
+def euler_zyx(q) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of R = Rz(yaw) Ry(pitch) Rx(roll) from a quaternion (x, y, z, w).
+
+    On a level road, roll is the body's roll with respect to the road (ISO 8855: positive lowers the
+    right side) and yaw its heading."""
+    x, y, z, w = (float(v) for v in q)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def ackermann_angles(steer_rad: float, wheelbase_m: float, kingpin_track_m: float) -> tuple[float, float]:
+    """(δ_left, δ_right) of an Ackermann linkage for the bicycle angle δ (positive left).
+
+    Both wheels turn about the point on the rear-axle line at R = L / tan δ from the axle centre:
+    tan δ_l = L tan δ / (L − (t/2) tan δ), tan δ_r = L tan δ / (L + (t/2) tan δ).
+    """
+    td = math.tan(steer_rad)
+    h = 0.5 * kingpin_track_m * td
+    return (math.atan2(wheelbase_m * td, wheelbase_m - h), math.atan2(wheelbase_m * td, wheelbase_m + h))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _ro(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+# --------------------------------------------------------------------------------------------------
+# State snapshot
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SimState:
+    """One frozen snapshot of the simulation (SI units, world frame W unless the name says B = body).
+
+    Arrays over wheels have shape (10,) in ``WHEEL_NAMES`` order. Sprung-body poses are their centres
+    of mass (PyBullet's link inertial frames, axes along the body), quaternions (x, y, z, w).
+
+    - ``fz_n``: contact normal force per wheel (summed over its contact points, last step);
+      ``fx_n``, ``fy_n``: tyre forces in each wheel's heading frame applied in the last step.
+    - ``llt_a``, ``llt_b``: truth LLT of the drive axles and the trailer axles (``testbed.truth``).
+    - ``roll_*_rad``: sprung-body roll w.r.t. the road (ZYX Euler); ``articulation_rad`` = ψ_tractor −
+      ψ_trailer (positive when the tractor points left of the trailer, as in a steady left turn).
+    - ``speed_mps``: forward speed (tractor body x) of the tractor's c.g. (``TractorParams.cg_x_m``,
+      ``cg_height_m``: the whole tractor's c.g., a point on the sprung body) = ``v_cg_tractor_mps``.
+    - ``a_W_trailer_mps2``: trailer c.g. acceleration over the last step; ``ax_``/``ay_trailer_mps2``
+      its components in the trailer's heading frame (horizontal, x along the trailer's heading).
+    - ``p_W_imu_m``, ``v_W_imu_mps``: the trailer IMU point (6.61 m behind O at floor level, fixed to the
+      trailer); ``a_W_imu_step_mps2`` its acceleration over the last step.
+    - ``p_W_front_axle_m``: the steer-axle centre at road level (a point of the tractor body).
+    - ``roll_joint_rad`` / ``roll_joint_rate_radps``: (5,) axle roll relative to its sprung body or
+      bogie, axles front to rear; ``fifth_wheel_roll_rad``: trailer roll relative to the tractor.
+    """
+
+    time_s: float
+    fz_n: np.ndarray
+    fx_n: np.ndarray
+    fy_n: np.ndarray
+    llt_a: float
+    llt_b: float
+    p_W_tractor_m: np.ndarray
+    q_W_tractor: np.ndarray
+    v_W_tractor_mps: np.ndarray
+    omega_W_tractor_radps: np.ndarray
+    p_W_trailer_m: np.ndarray
+    q_W_trailer: np.ndarray
+    v_W_trailer_mps: np.ndarray
+    omega_W_trailer_radps: np.ndarray
+    roll_tractor_rad: float
+    pitch_tractor_rad: float
+    yaw_tractor_rad: float
+    roll_trailer_rad: float
+    pitch_trailer_rad: float
+    yaw_trailer_rad: float
+    articulation_rad: float
+    wheel_omega_radps: np.ndarray
+    speed_mps: float
+    a_W_trailer_mps2: np.ndarray
+    ax_trailer_mps2: float
+    ay_trailer_mps2: float
+    omega_B_tractor_radps: np.ndarray
+    omega_B_trailer_radps: np.ndarray
+    R_W_trailer: np.ndarray
+    p_W_imu_m: np.ndarray
+    v_W_imu_mps: np.ndarray
+    a_W_imu_step_mps2: np.ndarray
+    p_W_front_axle_m: np.ndarray
+    steer_rad: float
+    steer_l_rad: float
+    steer_r_rad: float
+    drive_torque_nm: float
+    roll_joint_rad: np.ndarray
+    roll_joint_rate_radps: np.ndarray
+    fifth_wheel_roll_rad: float
+
+    @property
+    def v_cg_tractor_mps(self) -> float:
+        return self.speed_mps
+
+    @property
+    def yaw_rate_tractor_radps(self) -> float:
+        return float(self.omega_B_tractor_radps[2])
+
+    @property
+    def roll_rate_trailer_radps(self) -> float:
+        return float(self.omega_B_trailer_radps[0])
+
+
+def sensor_input(state: SimState, previous: SimState | None = None):
+    """The exact signals of ``testbed.sensors.SensorInput`` at ``state``.
+
+    The IMU acceleration is the mean over the interval since ``previous`` (Δv/Δt of the IMU point,
+    exact for the discrete motion); without ``previous``, over the last physics step.
+    """
+    from .sensors import SensorInput  # local: sensors is a sibling consumer of this module
+
+    if previous is None:
+        a = state.a_W_imu_step_mps2
+    else:
+        dt = state.time_s - previous.time_s
+        if not dt > 0:
+            raise ValueError(f"previous state must be earlier: {previous.time_s} s is not before {state.time_s} s")
+        a = (state.v_W_imu_mps - previous.v_W_imu_mps) / dt
+    return SensorInput(time_s=state.time_s, wheel_omega_radps=state.wheel_omega_radps,
+                       v_cg_tractor_mps=state.speed_mps, omega_tractor_B_radps=state.omega_B_tractor_radps,
+                       R_W_trailer=state.R_W_trailer, a_W_imu_mps2=a,
+                       omega_trailer_B_radps=state.omega_B_trailer_radps)
+
+
+# --------------------------------------------------------------------------------------------------
+# Simulator
+# --------------------------------------------------------------------------------------------------
+class Simulator:
+    """The truth model in PyBullet. A context manager; owns one ``p.DIRECT`` client (``close()``).
+
+    Parameters
+    - ``vehicle``: the truth model; the URDF is generated from it (``testbed.urdf_gen``).
+    - ``dt_s``: fixed physics step (s), ``numSubSteps = 0``.
+    - ``initial_speed_mps``: forward speed at t = 0: base velocity along the heading, every wheel
+      spinning at v / r_e. The vehicle starts at its static ride height (tyres at their lever-rule
+      static deflection), level, heading ``initial_pose_W[2]``.
+    - ``gravity_W``: gravity vector in the world frame (m/s²); ``set_gravity`` changes it (tilt table).
+    - ``static_friction``: if given, the tyre slip model is off and Bullet's Coulomb friction with this
+      μ holds the (braked) wheels, for tests at rest; otherwise the project's tyre model acts.
+    - ``initial_pose_W``: (x, y, yaw) of point O (the ground point midway between the drive axles) in the
+      world at t = 0 (m, m, rad). Keyword-only extra.
+    - ``ackermann``: steer the two front wheels to Ackermann angles of the bicycle angle (default), or
+      both to the same angle.
+
+    Attributes: ``wheel_names`` (= ``WHEEL_NAMES``), ``time_s``, ``n_steps``, ``dt_s``, ``vehicle``,
+    ``client`` and ``body`` (PyBullet ids, for tests), ``ground``.
+    """
+
+    wheel_names: tuple[str, ...] = WHEEL_NAMES
+
+    def __init__(self, vehicle: VehicleParams, dt_s: float = 0.001, *, initial_speed_mps: float = 0.0,
+                 gravity_W=(0.0, 0.0, -G_MPS2), static_friction: float | None = None,
+                 initial_pose_W=(0.0, 0.0, 0.0), ackermann: bool = True) -> None:
+        if not isinstance(vehicle, VehicleParams):
+            raise TypeError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
+        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and 0 < dt_s <= 0.01):
+            raise ValueError(f"dt_s must be in (0, 0.01] s, got {dt_s!r}")
+        if not (isinstance(initial_speed_mps, (int, float)) and math.isfinite(initial_speed_mps)):
+            raise ValueError(f"initial_speed_mps must be a finite number, got {initial_speed_mps!r}")
+        if static_friction is not None and not (isinstance(static_friction, (int, float))
+                                                and math.isfinite(static_friction) and static_friction > 0):
+            raise ValueError(f"static_friction must be a positive number or None, got {static_friction!r}")
+        g = np.asarray(gravity_W, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gravity_W must be a finite 3-vector, got {gravity_W!r}")
+        pose = np.asarray(initial_pose_W, dtype=float)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"initial_pose_W must be a finite (x, y, yaw), got {initial_pose_W!r}")
+
+        self.vehicle = vehicle
+        self.dt_s = float(dt_s)
+        self.static_friction = None if static_friction is None else float(static_friction)
+        self.ackermann = bool(ackermann)
+        self.n_steps = 0
+        self._model = build_model(vehicle)
+        self.client = p.connect(p.DIRECT)
+        if self.client < 0:
+            raise SimulationError("could not start a PyBullet DIRECT client")
+        try:
+            self._setup(g, pose, float(initial_speed_mps))
+        except Exception:
+            self.close()
+            raise
+
+    # --- construction --------------------------------------------------------------------------
+    def _setup(self, g: np.ndarray, pose: np.ndarray, speed: float) -> None:
+        c = self.client
+        v = self.vehicle
+        p.setPhysicsEngineParameter(fixedTimeStep=self.dt_s, numSubSteps=0, numSolverIterations=_SOLVER_ITERATIONS,
+                                    deterministicOverlappingPairs=1, physicsClientId=c)
+        # Process-global in Bullet (gContactBreakingThreshold): every Simulator sets the same value.
+        p.setPhysicsEngineParameter(contactBreakingThreshold=CONTACT_BREAKING_THRESHOLD_M, physicsClientId=c)
+        p.setGravity(*g.tolist(), physicsClientId=c)
+        self._gravity_W = g.copy()
+        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+        self.ground = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=plane, physicsClientId=c)
+        self._set_dyn(self.ground, -1, lateralFriction=_GROUND_FRICTION)
+        self._set_dyn(self.ground, -1, restitution=0.0)
+
+        # URDF from the parameters, through a temporary file (loadURDF reads files only)
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="llt_vehicle_")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(urdf_xml(v))
+            x0, y0, yaw0 = pose
+            R0 = np.array([[math.cos(yaw0), -math.sin(yaw0), 0.0], [math.sin(yaw0), math.cos(yaw0), 0.0], [0, 0, 1]])
+            p_com_V = np.asarray(self._model.link(TRACTOR_LINK).frame_V)
+            base_pos = np.array([x0, y0, 0.0]) + R0 @ p_com_V
+            self.body = p.loadURDF(path, basePosition=base_pos.tolist(),
+                                   baseOrientation=p.getQuaternionFromEuler([0.0, 0.0, yaw0]),
+                                   flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        finally:
+            os.unlink(path)
+        if self.body < 0:
+            raise SimulationError("PyBullet could not load the generated URDF")
+        b = self.body
+
+        # name -> index maps, built once (style.md: never an index literal)
+        self.joint_index: dict[str, int] = {}
+        self.link_index: dict[str, int] = {p.getBodyInfo(b, physicsClientId=c)[0].decode(): -1}
+        for j in range(p.getNumJoints(b, physicsClientId=c)):
+            info = p.getJointInfo(b, j, physicsClientId=c)
+            self.joint_index[info[1].decode()] = j
+            self.link_index[info[12].decode()] = j
+        if self.link_index.get(TRACTOR_LINK) != -1:
+            raise SimulationError(f"the URDF's base link must be {TRACTOR_LINK!r}")
+        J, L = self.joint_index, self.link_index
+        self._spin = [J[SPIN_JOINTS[w]] for w in WHEEL_NAMES]
+        self._axles = [a.name for a in v.axles]
+        self._roll = [J[ROLL_JOINTS[a]] for a in self._axles]
+        self._fw_roll = J[FIFTH_WHEEL_JOINTS[2]]
+        self._fw_yaw = J[FIFTH_WHEEL_JOINTS[0]]
+        self._steer = [J[n] for n in STEER_JOINTS]
+        self._wheel_links = [L[WHEEL_LINKS[w]] for w in WHEEL_NAMES]
+        self._trailer = L[TRAILER_LINK]
+        self._axle_links = [L[AXLE_LINKS[a]] for a in self._axles]
+        self._query_joints = self._spin + self._roll + [self._fw_roll]
+        self._torque_joints = self._query_joints
+        self._query_links = self._wheel_links + [self._trailer]
+        n_links = p.getNumJoints(b, physicsClientId=c)
+        self._link_slot = np.full(n_links + 1, -1, dtype=int)       # link index (+1 for the base) -> wheel
+        for i, lk in enumerate(self._wheel_links):
+            self._link_slot[lk + 1] = i
+
+        # per-wheel constants
+        axle_of = {w: a for a in v.axles for w in a.wheel_names}
+        self._wheel_axle = [axle_of[w] for w in WHEEL_NAMES]
+        self._r_e = np.array([axle_of[w].tyre.rolling_radius_m for w in WHEEL_NAMES])
+        self._n_tyres = np.array([axle_of[w].tyres_per_side for w in WHEEL_NAMES], dtype=float)
+        self._drive_slots = np.array([i for i, w in enumerate(WHEEL_NAMES) if axle_of[w].driven])
+        tyres = []
+        for w in WHEEL_NAMES:
+            if axle_of[w].tyre not in tyres:
+                tyres.append(axle_of[w].tyre)
+        self._tyre_groups = [(t, np.array([i for i, w in enumerate(WHEEL_NAMES) if axle_of[w].tyre == t]))
+                             for t in tyres]
+        self._single_tyre = tyres[0] if len(tyres) == 1 else None
+        self._n_axles = len(v.axles)
+        self._aero_height_m = v.aero.centre_height_m
+        self._axle_slots = [np.array([WHEEL_NAMES.index(w) for w in a.wheel_names]) for a in v.axles]
+        self._k_roll = np.array([a.roll_stiffness_nm_per_rad for a in v.axles])
+        self._c_roll = np.array([a.roll_damping_nms_per_rad for a in v.axles])
+        self._wheelbase_m = v.tractor.steer.x_m - v.tractor.tandem_x_m
+        self._kingpin_track_m = v.tractor.steer.track_m
+
+        # points fixed to the sprung bodies, relative to their centres of mass (V axes = body axes)
+        tr_com = np.asarray(self._model.link(TRACTOR_LINK).mass.c)
+        tl_com = np.asarray(self._model.link(TRAILER_LINK).mass.c)
+        self._r_B_tractor_cg = np.array([v.tractor.cg_x_m, 0.0, v.tractor.cg_height_m]) - tr_com
+        self._r_B_front_axle = np.array([v.tractor.steer.x_m, 0.0, 0.0]) - tr_com
+        self._r_B_imu = imu_position_V_m(v) - tl_com
+
+        self._configure_dynamics()
+        self._set_initial_state(speed, R0=np.array([[math.cos(pose[2]), -math.sin(pose[2]), 0.0],
+                                                    [math.sin(pose[2]), math.cos(pose[2]), 0.0], [0, 0, 1]]))
+        self._steer_cmd = 0.0
+        self._steer_sent: tuple[float, float] | None = None
+        self._drive_cmd = 0.0
+        self._send_steer(0.0)
+        self._fx = np.zeros(10)
+        self._fy = np.zeros(10)
+        self._trailer_prev: np.ndarray | None = None    # trailer COM (pos, quat, v, omega) before the last step
+
+    def _set_dyn(self, body: int, link: int, **kw) -> None:
+        """One ``changeDynamics`` property per call (pybullet-facts: combined calls drop settings)."""
+        p.changeDynamics(body, link, physicsClientId=self.client, **kw)
+
+    def _configure_dynamics(self) -> None:
+        c, b = self.client, self.body
+        links = [-1] + list(range(p.getNumJoints(b, physicsClientId=c)))
+        for lk in links:
+            self._set_dyn(b, lk, linearDamping=0.0)
+            self._set_dyn(b, lk, angularDamping=0.0)
+            if lk >= 0:
+                self._set_dyn(b, lk, maxJointVelocity=_MAX_JOINT_VELOCITY)
+        mu = 0.0 if self.static_friction is None else self.static_friction
+        for w, lk in zip(WHEEL_NAMES, self._wheel_links):
+            tyre = self._wheel_axle[WHEEL_NAMES.index(w)].tyre
+            self._set_dyn(b, lk, lateralFriction=mu)
+            self._set_dyn(b, lk, spinningFriction=0.0)
+            self._set_dyn(b, lk, rollingFriction=0.0)
+            self._set_dyn(b, lk, restitution=0.0)
+            self._set_dyn(b, lk, contactStiffness=tyre.vertical_stiffness_n_per_m,
+                          contactDamping=tyre.vertical_damping_ns_per_m)
+            info = p.getDynamicsInfo(b, lk, physicsClientId=c)
+            got = (info[1], info[6], info[7], info[8], info[9])
+            want = (mu, 0.0, 0.0, tyre.vertical_damping_ns_per_m, tyre.vertical_stiffness_n_per_m)
+            if not np.allclose(got, want, rtol=1e-9, atol=1e-12):
+                raise SimulationError(f"changeDynamics did not take on {WHEEL_LINKS[w]}: "
+                                      f"(friction, rolling, spinning, damping, stiffness) = {got}, wanted {want}")
+        # velocity motors off on every joint (steer joints get their position motor in _send_steer)
+        nj = len(links) - 1
+        p.setJointMotorControlArray(b, list(range(nj)), p.VELOCITY_CONTROL, forces=[0.0] * nj, physicsClientId=c)
+        if self.static_friction is not None:
+            p.setJointMotorControlArray(b, self._spin, p.VELOCITY_CONTROL, targetVelocities=[0.0] * 10,
+                                        forces=[_BRAKE_TORQUE_NM] * 10, physicsClientId=c)
+
+    def _set_initial_state(self, speed: float, R0: np.ndarray) -> None:
+        c, b = self.client, self.body
+        v_W = (R0 @ np.array([speed, 0.0, 0.0])).tolist()
+        p.resetBaseVelocity(b, v_W, [0.0, 0.0, 0.0], physicsClientId=c)
+        for j in range(p.getNumJoints(b, physicsClientId=c)):
+            p.resetJointState(b, j, 0.0, 0.0, physicsClientId=c)
+        for j, r in zip(self._spin, self._r_e):
+            p.resetJointState(b, j, 0.0, speed / r, physicsClientId=c)
+
+    # --- lifecycle -------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect the client (idempotent)."""
+        if getattr(self, "client", -1) >= 0:
+            try:
+                p.disconnect(physicsClientId=self.client)
+            except p.error:
+                pass
+            self.client = -1
+
+    def __enter__(self) -> "Simulator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time: integer step count × dt (conventions.md)."""
+        return self.n_steps * self.dt_s
+
+    def set_gravity(self, g_W) -> None:
+        """Set the world gravity vector (m/s²), e.g. tilted for a tilt-table test."""
+        g = np.asarray(g_W, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"g_W must be a finite 3-vector, got {g_W!r}")
+        p.setGravity(*g.tolist(), physicsClientId=self.client)
+        self._gravity_W = g.copy()
+
+    @property
+    def gravity_W(self) -> np.ndarray:
+        return self._gravity_W.copy()
+
+    # --- stepping --------------------------------------------------------------------------------
+    def _send_steer(self, steer_rad: float) -> None:
+        if self.ackermann:
+            dl, dr = ackermann_angles(steer_rad, self._wheelbase_m, self._kingpin_track_m)
+        else:
+            dl = dr = steer_rad
+        if self._steer_sent != (dl, dr):
+            p.setJointMotorControlArray(self.body, self._steer, p.POSITION_CONTROL, targetPositions=[dl, dr],
+                                        targetVelocities=[0.0, 0.0], forces=[_STEER_MAX_TORQUE_NM] * 2,
+                                        positionGains=[_STEER_POSITION_GAIN] * 2, velocityGains=[1.0, 1.0],
+                                        physicsClientId=self.client)
+            self._steer_sent = (dl, dr)
+
+    def _contacts(self, pos: np.ndarray, vel: np.ndarray):
+        """(fz (10,), contact point x (10,), y (10,)) from the vehicle-ground contacts of the last step.
+
+        F_z sums field 9 (normal force) over every contact point of a wheel link; the contact point is
+        the centre of pressure of those points (on the road, z = 0), moved with the hub over the step
+        since the contacts were found (collision detection runs before the step's integration)."""
+        cps = p.getContactPoints(bodyA=self.body, bodyB=self.ground, physicsClientId=self.client)
+        if not cps:
+            return np.zeros(10), pos[:, 0].copy(), pos[:, 1].copy()
+        a = np.array([(cp[3], cp[6][0], cp[6][1], cp[9]) for cp in cps])
+        slot = self._link_slot[a[:, 0].astype(np.intp) + 1]
+        if slot.min() < 0:
+            bad = sorted({int(x) for x in a[slot < 0, 0]})
+            raise SimulationError(f"links other than the wheels touch the ground: link indices {bad}")
+        f = a[:, 3]
+        fz = np.bincount(slot, weights=f, minlength=10)
+        ok = fz > 0
+        safe = np.where(ok, fz, 1.0)
+        cx = np.where(ok, np.bincount(slot, weights=f * a[:, 1], minlength=10) / safe + vel[:, 0] * self.dt_s, pos[:, 0])
+        cy = np.where(ok, np.bincount(slot, weights=f * a[:, 2], minlength=10) / safe + vel[:, 1] * self.dt_s, pos[:, 1])
+        return fz, cx, cy
+
+    def step(self, steer_rad: float = 0.0, drive_torque_total_nm: float = 0.0) -> None:
+        """Advance one physics step with the driver's bicycle steer angle (rad, + left) and the total
+        drive torque at the wheels (N m), both held over the step."""
+        c, b, dt = self.client, self.body, self.dt_s
+        steer_rad = float(steer_rad)
+        drive = float(drive_torque_total_nm)
+        if not (math.isfinite(steer_rad) and math.isfinite(drive)):
+            raise ValueError(f"steer_rad and drive_torque_total_nm must be finite, got {steer_rad!r}, {drive!r}")
+        # 1. batched queries: joint (angle, rate); link COM pos, orn, v, omega (13 numbers per link)
+        js = p.getJointStates(b, self._query_joints, physicsClientId=c)
+        ls = p.getLinkStates(b, self._query_links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        jq = np.array([s[:2] for s in js])
+        lk = np.array([s[0] + s[1] + s[6] + s[7] for s in ls])
+        if not (np.isfinite(jq).all() and np.isfinite(lk).all()):
+            raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
+        self._trailer_prev = lk[10]                       # for the one-step accelerations in state()
+        lk = lk[:10]
+        pos, vel, omg = lk[:, 0:3], lk[:, 7:10], lk[:, 10:13]
+        qx, qy, qz, qw = lk[:, 3], lk[:, 4], lk[:, 5], lk[:, 6]
+        spin = jq[:10, 1]
+        n_ax = self._n_axles
+        phi, phid = jq[10:10 + n_ax, 0], jq[10:10 + n_ax, 1]
+        phi_fw, phid_fw = jq[10 + n_ax, 0], jq[10 + n_ax, 1]
+
+        # 2. normal forces and contact points
+        fz, cx, cy = self._contacts(pos, vel)
+
+        # spin axis of each wheel (its y axis, world) from the quaternion (x, y, z, w)
+        yx = 2.0 * (qx * qy - qw * qz)
+        yy = 1.0 - 2.0 * (qx * qx + qz * qz)
+        yz = 2.0 * (qy * qz + qw * qx)
+        if self.static_friction is None:
+            # 3. tyre kinematics: heading x_t = y_w × z_W (horizontal), lateral y_t = z_W × x_t
+            nrm = np.hypot(yx, yy)
+            hx, hy = yy / nrm, -yx / nrm
+            rx, ry, rz = cx - pos[:, 0], cy - pos[:, 1], -pos[:, 2]
+            wx, wy, wz = omg[:, 0] - spin * yx, omg[:, 1] - spin * yy, omg[:, 2] - spin * yz   # carrier
+            vcx = vel[:, 0] + wy * rz - wz * ry
+            vcy = vel[:, 1] + wz * rx - wx * rz
+            vx = vcx * hx + vcy * hy
+            vy = vcy * hx - vcx * hy
+            kappa = longitudinal_slip(spin, vx, self._r_e, v_min_mps=SLIP_V_MIN_MPS)
+            alpha = slip_angle(vx, vy, v_min_mps=SLIP_V_MIN_MPS)
+            # 4. tyre forces, applied at the contact points
+            if self._single_tyre is not None:
+                fx, fy = tyre_forces(fz, kappa, alpha, self._single_tyre, self._n_tyres)
+                tau_spin = rolling_resistance_torque_nm(fz, spin, self._single_tyre)
+            else:
+                fx, fy, tau_spin = np.zeros(10), np.zeros(10), np.zeros(10)
+                for tyre, idx in self._tyre_groups:
+                    fx[idx], fy[idx] = tyre_forces(fz[idx], kappa[idx], alpha[idx], tyre, self._n_tyres[idx])
+                    tau_spin[idx] = rolling_resistance_torque_nm(fz[idx], spin[idx], tyre)
+            self._fx, self._fy = fx, fy
+            Fx_W = (fx * hx - fy * hy).tolist()
+            Fy_W = (fx * hy + fy * hx).tolist()
+            cxl, cyl, loaded = cx.tolist(), cy.tolist(), (fz > 0.0).tolist()
+            for i, link in enumerate(self._wheel_links):
+                if loaded[i]:
+                    p.applyExternalForce(b, link, (Fx_W[i], Fy_W[i], 0.0), (cxl[i], cyl[i], 0.0), p.WORLD_FRAME,
+                                         physicsClientId=c)
+            # 6. drive (equal per drive wheel) and rolling resistance as spin-joint torques; the
+            #    housing reactions go to the frame (drive) and to the road (rolling resistance)
+            d = self._drive_slots
+            tau_drive = open_differential_torques_nm(drive, len(d))
+            tau_spin[d] += tau_drive
+            tx, ty, tz = tau_spin * yx, tau_spin * yy, tau_spin * yz
+            for axle_link, sl in zip(self._axle_links, self._axle_slots):
+                p.applyExternalTorque(b, axle_link, (float(tx[sl].sum()), float(ty[sl].sum()), float(tz[sl].sum())),
+                                      p.WORLD_FRAME, physicsClientId=c)
+            p.applyExternalTorque(b, -1, (-float(tau_drive @ yx[d]), -float(tau_drive @ yy[d]), -float(tau_drive @ yz[d])),
+                                  p.WORLD_FRAME, physicsClientId=c)
+        else:
+            tau_spin = None
+        # 5. suspension roll springs and the fifth-wheel coupling
+        tau_roll = roll_spring_torque_nm(phi, phid, self._k_roll, self._c_roll).tolist()
+        tau_fw = float(fifth_wheel_roll_torque_nm(phi_fw, phid_fw, self.vehicle.fifth_wheel))
+        if tau_spin is not None:
+            p.setJointMotorControlArray(b, self._torque_joints, p.TORQUE_CONTROL,
+                                        forces=tau_spin.tolist() + tau_roll + [tau_fw], physicsClientId=c)
+        else:   # static friction: the spin joints keep their brake motors
+            p.setJointMotorControlArray(b, self._roll + [self._fw_roll], p.TORQUE_CONTROL,
+                                        forces=tau_roll + [tau_fw], physicsClientId=c)
+        # 7. steering
+        self._steer_cmd = steer_rad
+        self._drive_cmd = drive
+        self._send_steer(steer_rad)
+        # 8. aerodynamic drag on the tractor, horizontal, against its velocity
+        if self.static_friction is None:
+            pb, _ = p.getBasePositionAndOrientation(b, physicsClientId=c)
+            vb, _ = p.getBaseVelocity(b, physicsClientId=c)
+            vh = math.hypot(vb[0], vb[1])
+            if vh > 0.0:
+                k = self.vehicle.aero.drag_force_n(vh) / vh
+                p.applyExternalForce(b, -1, (-k * vb[0], -k * vb[1], 0.0), (pb[0], pb[1], self._aero_height_m),
+                                     p.WORLD_FRAME, physicsClientId=c)
+        # 9. step
+        p.stepSimulation(physicsClientId=c)
+        self.n_steps += 1
+
+    # --- observation -----------------------------------------------------------------------------
+    def state(self) -> SimState:
+        """A frozen snapshot of the current state (after the last step)."""
+        c, b = self.client, self.body
+        pb, qb = p.getBasePositionAndOrientation(b, physicsClientId=c)
+        vb, wb = p.getBaseVelocity(b, physicsClientId=c)
+        ls = p.getLinkStates(b, self._query_links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        js = p.getJointStates(b, self._spin + self._roll + [self._fw_roll] + self._steer, physicsClientId=c)
+        pb, qb, vb, wb = (np.array(a, dtype=float) for a in (pb, qb, vb, wb))
+        pos = np.array([s[0] for s in ls])
+        vel = np.array([s[6] for s in ls])
+        if not (np.all(np.isfinite(pb)) and np.all(np.isfinite(vb)) and np.all(np.isfinite(pos))
+                and np.all(np.isfinite(vel))):
+            raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
+        p_tl, q_tl = np.array(ls[10][0]), np.array(ls[10][1])
+        v_tl, w_tl = np.array(ls[10][6]), np.array(ls[10][7])
+        fz, _, _ = self._contacts(pos[:10], vel[:10])
+        q = np.array([s[0] for s in js])
+        qd = np.array([s[1] for s in js])
+        n_ax = len(self._roll)
+        R_tr = quat_to_matrix(qb)
+        R_tl = quat_to_matrix(q_tl)
+        # tractor c.g. point and front axle (points of the tractor body)
+        r_cg = R_tr @ self._r_B_tractor_cg
+        v_cg = vb + np.cross(wb, r_cg)
+        speed = float(v_cg @ R_tr[:, 0])
+        p_fa = pb + R_tr @ self._r_B_front_axle
+        # trailer IMU point and accelerations over the last step
+        r_imu = R_tl @ self._r_B_imu
+        p_imu = p_tl + r_imu
+        v_imu = v_tl + np.cross(w_tl, r_imu)
+        if self._trailer_prev is not None and self.n_steps > 0:
+            prev = self._trailer_prev
+            a_tl = (v_tl - prev[7:10]) / self.dt_s
+            r_imu_prev = quat_to_matrix(prev[3:7]) @ self._r_B_imu
+            v_imu_prev = prev[7:10] + np.cross(prev[10:13], r_imu_prev)
+            a_imu = (v_imu - v_imu_prev) / self.dt_s
+        else:
+            a_tl = np.zeros(3)
+            a_imu = np.zeros(3)
+        roll_a, pitch_a, yaw_a = euler_zyx(qb)
+        roll_b, pitch_b, yaw_b = euler_zyx(q_tl)
+        ch, sh = math.cos(yaw_b), math.sin(yaw_b)
+        llt_a, llt_b = llt_units(fz)
+        return SimState(
+            time_s=self.time_s, fz_n=_ro(fz), fx_n=_ro(self._fx), fy_n=_ro(self._fy),
+            llt_a=float(llt_a), llt_b=float(llt_b),
+            p_W_tractor_m=_ro(pb), q_W_tractor=_ro(qb), v_W_tractor_mps=_ro(vb), omega_W_tractor_radps=_ro(wb),
+            p_W_trailer_m=_ro(p_tl), q_W_trailer=_ro(q_tl), v_W_trailer_mps=_ro(v_tl), omega_W_trailer_radps=_ro(w_tl),
+            roll_tractor_rad=roll_a, pitch_tractor_rad=pitch_a, yaw_tractor_rad=yaw_a,
+            roll_trailer_rad=roll_b, pitch_trailer_rad=pitch_b, yaw_trailer_rad=yaw_b,
+            articulation_rad=_wrap(yaw_a - yaw_b),
+            wheel_omega_radps=_ro(qd[:10]), speed_mps=speed,
+            a_W_trailer_mps2=_ro(a_tl), ax_trailer_mps2=float(a_tl[0] * ch + a_tl[1] * sh),
+            ay_trailer_mps2=float(-a_tl[0] * sh + a_tl[1] * ch),
+            omega_B_tractor_radps=_ro(R_tr.T @ wb), omega_B_trailer_radps=_ro(R_tl.T @ w_tl), R_W_trailer=_ro(R_tl),
+            p_W_imu_m=_ro(p_imu), v_W_imu_mps=_ro(v_imu), a_W_imu_step_mps2=_ro(a_imu),
+            p_W_front_axle_m=_ro(np.array([p_fa[0], p_fa[1], 0.0])),
+            steer_rad=self._steer_cmd, steer_l_rad=float(q[11 + n_ax]), steer_r_rad=float(q[12 + n_ax]),
+            drive_torque_nm=self._drive_cmd,
+            roll_joint_rad=_ro(q[10:10 + n_ax]), roll_joint_rate_radps=_ro(qd[10:10 + n_ax]),
+            fifth_wheel_roll_rad=float(q[10 + n_ax]),
+        )
+
+    def sensor_input(self, previous: SimState | None = None):
+        """``testbed.sensors.SensorInput`` now; IMU acceleration averaged since ``previous`` (see
+        ``sensor_input``)."""
+        return sensor_input(self.state(), previous)
+
+    def link_poses(self, names=DRAWN_LINKS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World poses (centre-of-mass frames: position (3,), quaternion (x, y, z, w) (4,)) by link name."""
+        c, b = self.client, self.body
+        out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        idx = [self.link_index[n] for n in names]
+        children = [i for i in idx if i >= 0]
+        states = dict(zip(children, p.getLinkStates(b, children, computeForwardKinematics=1, physicsClientId=c))) if children else {}
+        for n, i in zip(names, idx):
+            if i < 0:
+                pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=c)
+            else:
+                pos, orn = states[i][0], states[i][1]
+            out[n] = (np.array(pos), np.array(orn))
+        return out
+
+    def joint_states(self, names) -> dict[str, tuple[float, float]]:
+        """(angle, rate) of the named joints."""
+        idx = [self.joint_index[n] for n in names]
+        return {n: (s[0], s[1]) for n, s in zip(names, p.getJointStates(self.body, idx, physicsClientId=self.client))}

@@ -1,0 +1,54 @@
+"""Suspension roll springs, the fifth-wheel roll coupling and the driveline split, as pure functions.
+
+Every torque here is a *joint* torque: it acts on the joint's child body about the joint axis and, equal
+and opposite, on its parent (how PyBullet applies ``TORQUE_CONTROL``). Angles are the joint angles of
+``testbed.urdf_gen``: the child's rotation relative to its parent about +x (ISO 8855: positive roll
+lowers the right side).
+
+- Axle roll (each axle's ``<axle>_roll`` joint, axle relative to its sprung body or bogie):
+  τ = −K φ_rel − C φ̇_rel with K, C from ``AxleParams`` (linear spring and damper).
+- Fifth wheel (``fifth_wheel_roll``, trailer relative to the tractor): free inside ±lash, then a spring
+  on the excess, plus viscous damping throughout (``FifthWheelParams``):
+  τ = −K_c · sign(φ) · max(|φ| − lash, 0) − C_c φ̇.
+- Driveline: open differentials in both drive axles and an inter-axle differential give every drive
+  wheel the same torque (paper eq. 4), total / n_driven.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import FifthWheelParams
+
+__all__ = ["roll_spring_torque_nm", "fifth_wheel_roll_torque_nm", "lash_excess_rad", "open_differential_torques_nm"]
+
+
+def roll_spring_torque_nm(phi_rel_rad, phi_rel_rate_radps, stiffness_nm_per_rad, damping_nms_per_rad):
+    """Suspension roll torque on the axle about its roll joint: −K φ_rel − C φ̇_rel (N m).
+
+    All arguments broadcast (typically (n_axles,) arrays).
+    """
+    return (-np.asarray(stiffness_nm_per_rad, dtype=float) * np.asarray(phi_rel_rad, dtype=float)
+            - np.asarray(damping_nms_per_rad, dtype=float) * np.asarray(phi_rel_rate_radps, dtype=float))
+
+
+def lash_excess_rad(phi_rad, lash_rad):
+    """The part of φ beyond the dead band ±lash: sign(φ) max(|φ| − lash, 0) (rad)."""
+    phi = np.asarray(phi_rad, dtype=float)
+    return phi - np.clip(phi, -lash_rad, lash_rad)
+
+
+def fifth_wheel_roll_torque_nm(phi_rel_rad, phi_rel_rate_radps, fw: FifthWheelParams):
+    """Fifth-wheel roll coupling torque on the trailer (N m), trailer roll relative to the tractor.
+
+    −K_c (φ − clip(φ, −lash, lash)) − C_c φ̇: zero stiffness inside the lash, continuous in φ.
+    """
+    return (-fw.roll_stiffness_nm_per_rad * lash_excess_rad(phi_rel_rad, fw.roll_lash_rad)
+            - fw.roll_damping_nms_per_rad * np.asarray(phi_rel_rate_radps, dtype=float))
+
+
+def open_differential_torques_nm(total_nm: float, n_driven: int = 4) -> np.ndarray:
+    """(n_driven,) equal wheel torques from the total drive torque at the wheels (paper eq. 4)."""
+    if n_driven < 1:
+        raise ValueError(f"n_driven must be >= 1, got {n_driven!r}")
+    return np.full(n_driven, float(total_nm) / n_driven)
