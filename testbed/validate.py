@@ -47,7 +47,8 @@ __all__ = [
     "SteadyPoint",
     "rest_loads",
     "tilt_test",
-    "steady_turn",
+    "steady_circle",
+    "circle_path",
     "dt_halving_rms",
     "determinism_max_diff",
     "run_validation",
@@ -85,11 +86,11 @@ TILT_LOADINGS_QUICK = ("full", "upward", "downward")
 STEADY_LOADINGS_QUICK = ("full",)
 STEADY_LOADINGS_FULL = ("full", "upward", "half")
 STEADY_FRACTIONS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
-STEADY_SPEED_KMH = 60.0
-STEADY_RATE_G_PER_S = 0.005
 DLC_SPEED_KMH = 80.0
-DLC_PARAMS: Mapping[str, float] = {"length_scale": 2.0}
-"""A lane change the full-load vehicle survives at 80 km/h (the ISO 3888-1 lengths doubled)."""
+DLC_PARAMS: Mapping[str, float] = {"length_scale": 3.0}
+"""ISO 3888-1 stretched 3x: at 80 km/h the full-load trailer reaches |LLT_B| ~ 0.88 without lift
+(the standard lengths, or 1.5-2x, lift the trailer wheels at 80 km/h; lift makes the step comparison
+a test of when a wheel leaves the ground, not of the integration)."""
 
 
 # --------------------------------------------------------------------------------------------------
@@ -245,18 +246,21 @@ def tilt_test(vehicle: VehicleParams, *, dt_s: float = 0.001, static_friction: f
     th_max = margin * th_model
     rate = math.radians(slow_rate_deg_s)
     n_settle, n_avg = int(round(settle_s / dt_s)), int(round(0.25 / dt_s))
+    every = max(1, int(round(0.005 / dt_s)))          # LLT_B read every 5 ms of the slow ramp
     samples = []
     srt, theta_lift = math.nan, math.nan
     with _simulator(vehicle, dt_s, initial_speed_mps=0.0, static_friction=static_friction) as sim:
         for i in range(n_settle):
             sim.step()
-            if i >= n_settle - n_avg:
+            if i >= n_settle - n_avg and (n_settle - 1 - i) % every == 0:
                 samples.append(np.array(sim.state().fz_n, dtype=float))
         rest = _rest_from_samples(vehicle, samples)
-        t = 0.0
-        prev_theta, prev_llt = 0.0, 0.0
+        k = 0
+        prev_theta, prev_llt = 0.0, -math.inf
+        n_fast = int(round((fast_s + dwell_s) / dt_s))
         while True:
-            t += dt_s
+            k += 1
+            t = k * dt_s
             if t <= fast_s:
                 theta = th_fast * _smoothstep(t / fast_s)
             elif t <= fast_s + dwell_s:
@@ -267,82 +271,135 @@ def tilt_test(vehicle: VehicleParams, *, dt_s: float = 0.001, static_friction: f
                 break
             sim.set_gravity((0.0, -sign * G_MPS2 * math.sin(theta), -G_MPS2 * math.cos(theta)))
             sim.step()
+            if k < n_fast or k % every:
+                continue
             llt_b = sign * float(sim.state().llt_b)
             if math.isfinite(llt_b) and llt_b >= level:
-                # interpolate the crossing between the last two steps
-                w = (level - prev_llt) / (llt_b - prev_llt) if llt_b != prev_llt else 1.0
+                # interpolate the crossing between the last two readings
+                w = (level - prev_llt) / (llt_b - prev_llt) if math.isfinite(prev_llt) and llt_b != prev_llt else 1.0
                 theta_lift = prev_theta + min(max(w, 0.0), 1.0) * (theta - prev_theta)
                 srt = math.tan(theta_lift)
                 break
             prev_theta, prev_llt = theta, llt_b
-        sim_time = settle_s + t
+        sim_time = settle_s + k * dt_s
     return TiltResult(vehicle.loading.name, srt, math.degrees(theta_lift), level, rest, sim_time)
 
 
 @dataclass(frozen=True)
 class SteadyPoint:
-    """One quasi-steady point of the steady-turn test: the simulator's trailer A_y and LLT_B (means
-    over a short window) and the model's LLT_B at that A_y."""
+    """One steady point of the constant-radius test: the simulator's trailer A_y and LLT_B (means over
+    the averaging window), the model's LLT_B at that A_y, and the drift of A_y over the window (the
+    change of a linear fit across it, m/s^2: how steady the point is)."""
 
     fraction: float
+    speed_mps: float
     ay_mps2: float
     llt_b_sim: float
     llt_b_model: float
+    ay_drift_mps2: float
 
     @property
     def rel_err(self) -> float:
         return abs(self.llt_b_sim - self.llt_b_model) / abs(self.llt_b_model)
 
 
-def steady_turn(loading: str, *, speed_kmh: float = STEADY_SPEED_KMH, rate_g_per_s: float = STEADY_RATE_G_PER_S,
-                fractions: Sequence[float] = STEADY_FRACTIONS, dt_s: float = 0.001, window_s: float = 0.5,
-                hold_s: float = 4.0) -> tuple[list[SteadyPoint], dict[str, Any]]:
-    """Slow left spiral at constant speed into a circle at the largest fraction of the model's rollover
-    threshold; at each fraction of the threshold, the mean trailer A_y and LLT_B over ``window_s``
-    around the time the (window-averaged) A_y reaches it, against ``rollplane.steady_state``.
+def circle_path(radius_m: float = 100.0, lead_m: float = 20.0, transition_m: float = 25.0, laps: float = 2.0):
+    """A LEFT circle of ``radius_m`` (ISO 14792 standard radius 100 m) entered from a straight along +x
+    through a clothoid of ``transition_m`` (curvature linear in s), as a ``manoeuvres.Path``;
+    s = 0 at the start of the clothoid, the straight lead-in at negative s."""
+    from .manoeuvres import SAMPLE_SPACING_M, Path
+    if not (radius_m > 0 and lead_m > 0 and transition_m > 0 and laps > 0):
+        raise ValueError("circle_path: radius_m, lead_m, transition_m and laps must be positive")
+    length = transition_m + laps * 2 * math.pi * radius_m
+    s = np.arange(-lead_m, length + SAMPLE_SPACING_M / 2, SAMPLE_SPACING_M)
+    k_max = 1.0 / radius_m
+    kappa = np.clip(s / transition_m, 0.0, 1.0) * k_max
+    heading = np.where(s < 0, 0.0, np.where(s < transition_m, 0.5 * k_max * s * s / transition_m,
+                                            0.5 * k_max * transition_m + k_max * (s - transition_m)))
+    # positions: exact on the straight, trapezoidal in between (error ~ kappa^2 ds^3 / 12 per sample)
+    ds = np.diff(s)
+    x = np.concatenate([[s[0]], s[0] + np.cumsum(0.5 * ds * (np.cos(heading[1:]) + np.cos(heading[:-1])))])
+    y = np.concatenate([[0.0], np.cumsum(0.5 * ds * (np.sin(heading[1:]) + np.sin(heading[:-1])))])
+    return Path(name="circle", s_m=s, x_m=x, y_m=y, heading_rad=heading, curvature_per_m=kappa,
+                phases=((float(s[0]), "settle"), (0.0, "transition"), (transition_m, "circle")),
+                params={"radius_m": radius_m})
 
-    The last point is the steady circle itself (mean over the last ``window_s`` of ``hold_s``).
-    Returns the points and a dict of run facts (sim time, rolled over).
+
+def steady_circle(loading: str, *, fractions: Sequence[float] = STEADY_FRACTIONS, radius_m: float = 100.0,
+                  dt_s: float = 0.001, control_dt_s: float = 0.01, entry_hold_s: float = 5.0,
+                  ramp_s: float = 2.0, settle_s: float = 3.0, average_s: float = 1.5) -> tuple[list[SteadyPoint], dict[str, Any]]:
+    """ISO 14792-style steady-state circle: R = ``radius_m``, speed raised in steps (each step: the speed
+    target ramped over ``ramp_s``, held ``settle_s``, then averaged over ``average_s``), the speeds
+    chosen so that v²/R runs through ``fractions`` of the model's rollover threshold.
+
+    The driver (``testbed.driver.PathFollower`` and ``SpeedController``) acts every ``control_dt_s``;
+    the trailer's A_y (``SimState.ay_trailer_mps2``: c.g., horizontal, ISO sign) and LLT_B are sampled at
+    the same rate. At each step's mean A_y the simulated LLT_B is compared with
+    ``rollplane.steady_state``. Returns the points and a dict of run facts.
     """
-    from .config import RunConfig
-    from .run import simulate
+    from .driver import PathFollower, SpeedController
 
     vehicle = default_vehicle(loading)
     srt = rollplane.rollover_threshold_g(vehicle)
-    top = max(fractions)
-    duration = 1.0 + top * srt / rate_g_per_s + hold_s
-    cfg = RunConfig(manoeuvre="spiral", loading=loading, speed_kmh=speed_kmh, duration_s=round(duration, 1),
-                    dt_s=dt_s, estimators=(),
-                    manoeuvre_params={"rate_g_per_s": rate_g_per_s, "lead_in_s": 1.0, "max_ay_g": top * srt})
-    res = simulate(cfg)
-    ts = res.timeseries
-    t = ts["time_s"].to_numpy(dtype=float)
-    ay = ts["ay_trailer_mps2"].to_numpy(dtype=float)
-    llt = ts["llt_b_true"].to_numpy(dtype=float)
-    n_win = max(1, int(round(window_s * cfg.output_rate_hz)))
-    kernel = np.ones(n_win) / n_win
-    ay_s = np.convolve(ay, kernel, mode="same")
-    llt_s = np.convolve(llt, kernel, mode="same")
+    fr = sorted(float(f) for f in fractions)
+    speeds = [math.sqrt(f * srt * G_MPS2 * radius_m) for f in fr]
+    path = circle_path(radius_m)
+    tr = vehicle.tractor
+    wheelbase = tr.steer.x_m - tr.tandem_x_m
+    follower = PathFollower(path, wheelbase)
+    speed_ctl = SpeedController(speeds[0], vehicle)
+    stride = int(round(control_dt_s / dt_s))
+    if stride < 1 or abs(stride * dt_s - control_dt_s) > 1e-12:
+        raise ValueError(f"control_dt_s ({control_dt_s}) must be a multiple of dt_s ({dt_s})")
+    # the front axle starts at s = -lead_m on the path's straight: point O is a wheelbase behind it
+    x0 = float(path.s_m[0]) - (tr.steer.x_m - 0.0)
     points: list[SteadyPoint] = []
-    guess = None
-    for f in sorted(fractions):
-        if f == top:
-            sel = slice(len(t) - n_win, len(t))
-            a, l = float(np.mean(ay[sel])), float(np.mean(llt[sel]))
-        else:
-            target = f * srt * G_MPS2
-            valid = np.arange(len(t)) >= n_win        # the "same" convolution is biased at the start
-            idx = np.flatnonzero(valid & (ay_s >= target))
-            if idx.size == 0:
-                points.append(SteadyPoint(f, math.nan, math.nan, math.nan))
-                continue
-            i = int(idx[0])
-            a, l = float(ay_s[i]), float(llt_s[i])
-        st = rollplane.steady_state(vehicle, a, guess=guess)
-        guess = st.x
-        points.append(SteadyPoint(f, a, l, st.llt_b))
-    facts = {"sim_time_s": float(cfg.settle_s + cfg.duration_s), "rolled_over": bool(res.summary.get("rolled_over", False)),
-             "srt_model_g": srt, "speed_kmh": speed_kmh, "rate_g_per_s": rate_g_per_s}
+    rolled = False
+    n_steps = 0
+    with _simulator(vehicle, dt_s, initial_speed_mps=speeds[0], initial_pose_W=(x0, 0.0, 0.0)) as sim:
+        steer, torque = 0.0, speed_ctl.feedforward_nm(speeds[0])
+
+        def run(duration_s: float, target_of_t: Callable[[float], float] | None, record: bool):
+            nonlocal steer, torque, n_steps
+            out = []
+            n = int(round(duration_s / control_dt_s))
+            for k in range(n):
+                if target_of_t is not None:
+                    speed_ctl.target_mps = target_of_t((k + 1) / n)
+                for _ in range(stride):
+                    sim.step(steer, torque)
+                    n_steps += 1
+                st = sim.state()
+                steer = follower.steer_angle(st.p_W_front_axle_m[:2], st.yaw_tractor_rad, st.speed_mps, control_dt_s)
+                torque = speed_ctl.torque_nm(st.speed_mps, control_dt_s)
+                if record:
+                    out.append((st.time_s, st.speed_mps, st.ay_trailer_mps2, st.llt_b))
+            return np.array(out)
+
+        lead_time = (-float(path.s_m[0]) + 25.0) / speeds[0]       # straight and clothoid at the first speed
+        run(lead_time + entry_hold_s - settle_s, None, False)
+        guess = None
+        for i, (f, v) in enumerate(zip(fr, speeds)):
+            if i > 0:
+                v_prev = speeds[i - 1]
+                run(ramp_s, lambda u, a=v_prev, b=v: a + (b - a) * u, False)
+            run(settle_s, None, False)
+            rec = run(average_s, None, True)
+            t, spd, ay, llt = rec.T
+            if not (np.all(np.isfinite(llt)) and np.all(np.abs(llt) < 1.0)):
+                rolled = True
+            a_mean = float(np.mean(ay))
+            slope = float(np.polyfit(t - t[0], ay, 1)[0]) if len(t) > 2 else math.nan
+            try:
+                ms = rollplane.steady_state(vehicle, a_mean, guess=guess)
+                guess = ms.x
+                llt_model = ms.llt_b
+            except rollplane.RollPlaneError:
+                llt_model = math.nan
+            points.append(SteadyPoint(f, float(np.mean(spd)), a_mean, float(np.mean(llt)), llt_model,
+                                      slope * (t[-1] - t[0])))
+    facts = {"sim_time_s": n_steps * dt_s, "radius_m": radius_m, "srt_model_g": srt, "wheel_lift": rolled,
+             "speeds_kmh": [3.6 * v for v in speeds]}
     return points, facts
 
 
@@ -461,13 +518,14 @@ def run_validation(*, quick: bool = False, progress: Callable[[str], None] | Non
     steady_details = {}
     for name in steady_set:
         ts = time.perf_counter()
-        pts, facts = steady_turn(name)
+        pts, facts = steady_circle(name)
         details["timings_s"][f"steady[{name}]"] = time.perf_counter() - ts
         errs = [p.rel_err for p in pts]
         worst = max(errs) if errs and all(math.isfinite(e) for e in errs) else math.nan
         steady_details[name] = {**facts, "points": [
-            {"fraction": p.fraction, "ay_g": p.ay_mps2 / G_MPS2, "llt_b_sim": p.llt_b_sim,
-             "llt_b_model": p.llt_b_model, "rel_err": p.rel_err} for p in pts]}
+            {"fraction": p.fraction, "speed_kmh": 3.6 * p.speed_mps, "ay_g": p.ay_mps2 / G_MPS2,
+             "llt_b_sim": p.llt_b_sim, "llt_b_model": p.llt_b_model, "rel_err": p.rel_err,
+             "ay_drift_g": p.ay_drift_mps2 / G_MPS2} for p in pts]}
         checks.append(_le(f"steady[{name}] max |LLT_B sim - model| / model, 0.2-0.8 SRT", worst, STEADY_REL_TOL))
         _log(progress, f"steady {name}: worst rel. error {worst:.4f}, {details['timings_s'][f'steady[{name}]']:.1f} s")
     details["steady"] = steady_details
