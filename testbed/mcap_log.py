@@ -12,8 +12,9 @@ file depends on the wall clock, so a rerun writes a byte-identical file.
 
 Topics (``TOPICS`` and ``estimate_topic`` / ``error_topic``):
 
-- ``/scene`` ``foxglove.SceneUpdate``, once at t = 0: cubes for the tractor and trailer bodies and a
-  cylinder per wheel, ``frame_locked`` to frames ``tractor``, ``trailer``, ``wheel_<name>``;
+- ``/scene`` ``foxglove.SceneUpdate``, once at t = 0: cubes for the tractor and trailer bodies and the
+  axles, a cylinder per tyre, ``frame_locked`` to frames ``tractor``, ``trailer``, ``wheel_<name>``,
+  ``<axle>_axle`` (the links' centre-of-mass frames, ``body_shapes``);
 - ``/tf`` ``foxglove.FrameTransforms`` at the output rate: ``world`` -> every link of
   ``RunResult.poses``;
 - ``/tyre_forces`` ``foxglove.SceneUpdate`` at the output rate: one upward arrow per wheel at its
@@ -277,20 +278,25 @@ class Shape:
 
 
 def link_frames_V(vehicle: VehicleParams) -> dict[str, tuple[float, float, float]]:
-    """Origin of each drawn link's frame in vehicle coordinates V at static ride (from point O,
-    ISO 8855), as the simulator's URDF places them (``testbed.urdf_gen.build_model``): the tractor's
-    at its sprung centre of mass, the trailer's at the kingpin, a wheel's at its centre. Every frame is
-    axis-aligned with V there, so a shape's offset in its link frame is a difference of V points."""
-    from .urdf_gen import build_model  # the one source of the link frames
+    """Origin of each drawn link's pose frame in vehicle coordinates V at static ride (from point O,
+    ISO 8855).
+
+    ``RunResult.poses`` holds PyBullet's centre-of-mass frames (``testbed.sim.DRAWN_LINKS``), so the
+    origins are the links' centres of mass in the simulator's URDF (``testbed.urdf_gen.build_model``):
+    the tractor's and trailer's sprung c.g., the wheel centres, the axle bodies. Every one of these
+    frames is axis-aligned with V at static ride (diagonal inertias), so a shape's offset in its
+    frame is a difference of V points.
+    """
+    from .urdf_gen import AXLE_LINKS, build_model  # the one source of the simulator's geometry
 
     model = build_model(vehicle)
-    names = ("tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES))
-    return {n: tuple(float(c) for c in model.link(n).frame_V) for n in names}
+    names = ("tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES), *AXLE_LINKS.values())
+    return {n: tuple(float(c) for c in model.link(n).mass.c) for n in names}
 
 
 def body_shapes(vehicle: VehicleParams) -> dict[str, list[Shape]]:
-    """Primitives of each drawn link, sized from ``vehicle``, positioned in that link's frame
-    (``link_frames_V``; the poses of ``RunResult.poses`` are those link frames in the world).
+    """Primitives of each drawn link, sized from ``vehicle``, positioned in that link's pose frame
+    (``link_frames_V``: the centre-of-mass frames whose world poses ``RunResult.poses`` holds).
 
     Shapes are built in V at static ride height (params.py gives heights there) and shifted by the
     link frame's origin. Display-only dimensions that ``VehicleParams`` lacks are the ``_TRACTOR_*``
@@ -322,6 +328,12 @@ def body_shapes(vehicle: VehicleParams) -> dict[str, list[Shape]]:
         Shape("cube", rel("trailer", nose - 0.5 * tl.length_m, 0.0, tl.floor_height_m + 0.5 * tl.body_height_m),
               (tl.length_m, tl.width_m, tl.body_height_m), (0.85, 0.86, 0.88, 0.55)),
     ]
+    # Axles: a beam across the track through the axle body's c.g. (its frame origin).
+    from .urdf_gen import AXLE_LINKS
+
+    for axle in vehicle.axles:
+        shapes[AXLE_LINKS[axle.name]] = [
+            Shape("cube", (0.0, 0.0, 0.0), (0.2, axle.track_m - 0.4, 0.2), (0.3, 0.3, 0.32, 1.0))]
     # Wheels: a cylinder per tyre (two for a dual set, dual_spacing apart), axis along the axle (y).
     for axle in vehicle.axles:
         d = 2.0 * axle.tyre.unloaded_radius_m

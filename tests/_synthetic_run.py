@@ -54,7 +54,9 @@ class BIOnlyEstimator(ToyEstimator):
 TOY_SPEC = "_synthetic_run:ToyEstimator"
 TOY_B_SPEC = "_synthetic_run:BIOnlyEstimator"
 
-LINKS = ("tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES))
+AXLES = ("steer", "drive1", "drive2", "trailer1", "trailer2")
+LINKS = ("tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES), *(f"{a}_axle" for a in AXLES))
+"""The links testbed.sim logs (DRAWN_LINKS), as their centre-of-mass frames."""
 
 
 def _quat_from_rpy(roll, pitch, yaw):
@@ -115,7 +117,7 @@ def synthetic_from_config(cfg: RunConfig) -> RunResult:
 
     poses = {"time_s": t}
     c, s = np.cos(yaw), np.sin(yaw)
-    # link frames as the URDF places them (tractor c.g., kingpin, wheel centres), rolled about x
+    # centre-of-mass frames as the URDF places them, the sprung bodies rolled about x
     from testbed.mcap_log import link_frames_V
 
     frames = link_frames_V(veh)

@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _synthetic_run import TOY_B_SPEC, TOY_SPEC, synthetic_result  # noqa: E402
+from _synthetic_run import LINKS, TOY_B_SPEC, TOY_SPEC, synthetic_result  # noqa: E402
 
 from estimators.base import SAMPLE_FIELDS  # noqa: E402
 from testbed.config import DEFAULT_ESTIMATORS  # noqa: E402
@@ -147,7 +147,7 @@ def test_error_topics_are_estimate_minus_truth(result, log_bytes):
 def test_scene_is_visible_and_sized_from_the_vehicle(log_bytes):
     scene = next(d for _, ch, _, d in _messages(log_bytes) if ch.topic == "/scene")
     ents = {e.id: e for e in scene.entities}
-    assert set(ents) == {"tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES)}
+    assert set(ents) == set(body_shapes(VEHICLE)) == set(LINKS)
     for e in ents.values():
         assert e.frame_locked and e.frame_id == e.id
         for prim in [*e.cubes, *e.cylinders]:
@@ -157,13 +157,15 @@ def test_scene_is_visible_and_sized_from_the_vehicle(log_bytes):
     box = ents["trailer"].cubes[0].size
     t = VEHICLE.trailer
     assert (box.x, box.y, box.z) == (t.length_m, t.width_m, t.body_height_m)
-    # the trailer's frame is at the kingpin (urdf_gen): the box's nose is kingpin_setback ahead of it,
-    # its floor floor_height above the road (the kingpin sits fifth_wheel.height_m up)
+    # the trailer's pose frame is its centre of mass (sim.link_poses): the box's nose is
+    # kingpin_setback ahead of the kingpin, its floor floor_height above the road
     c = ents["trailer"].cubes[0].pose.position
-    assert c.x + box.x / 2 == pytest.approx(t.kingpin_setback_m, abs=1e-12)
-    assert c.z - box.z / 2 == pytest.approx(t.floor_height_m - VEHICLE.fifth_wheel.height_m, abs=1e-12)
     frames = link_frames_V(VEHICLE)
-    assert frames["trailer"][0] == VEHICLE.fifth_wheel.x_m and frames["wheel_drive1_l"][0] == VEHICLE.tractor.drive1.x_m
+    assert frames["trailer"] == (VEHICLE.trailer_cg_x_m, VEHICLE.trailer_cg_y_m, VEHICLE.trailer_cg_height_m)
+    assert frames["wheel_drive1_l"][:2] == (VEHICLE.tractor.drive1.x_m, VEHICLE.tractor.drive1.track_m / 2)
+    assert c.x + box.x / 2 == pytest.approx(VEHICLE.fifth_wheel.x_m + t.kingpin_setback_m - VEHICLE.trailer_cg_x_m,
+                                            abs=1e-12)
+    assert c.z - box.z / 2 == pytest.approx(t.floor_height_m - VEHICLE.trailer_cg_height_m, abs=1e-12)
     tyre, axle = VEHICLE.tractor.drive1.tyre, VEHICLE.tractor.drive1
     duals = ents["wheel_drive1_l"].cylinders
     assert sorted(c.pose.position.y for c in duals) == [-axle.dual_spacing_m / 2, axle.dual_spacing_m / 2]
@@ -174,7 +176,6 @@ def test_scene_is_visible_and_sized_from_the_vehicle(log_bytes):
         assert wheel.size.x == wheel.size.y == 2 * tyre.unloaded_radius_m
         assert wheel.size.z == tyre.width_m
     assert len(ents["wheel_steer_l"].cylinders) == 1
-    assert set(body_shapes(VEHICLE)) == set(ents)
 
 
 def test_tf_reproduces_the_poses(result, log_bytes):
@@ -182,7 +183,7 @@ def test_tf_reproduces_the_poses(result, log_bytes):
     row = 17
     p = result.poses.iloc[row]
     got = {t.child_frame_id: t for t in tfs[row].transforms}
-    assert set(got) == {"tractor", "trailer", *(f"wheel_{w}" for w in WHEEL_NAMES)}
+    assert set(got) == set(LINKS)
     for link, tf in got.items():
         assert tf.parent_frame_id == "world"
         assert (tf.translation.x, tf.translation.y, tf.translation.z) == (p[f"{link}_x"], p[f"{link}_y"], p[f"{link}_z"])
