@@ -16,7 +16,7 @@ Topics (``TOPICS`` and ``estimate_topic`` / ``error_topic``):
   axles, a cylinder per tyre, ``frame_locked`` to frames ``tractor``, ``trailer``, ``wheel_<name>``,
   ``<axle>_axle`` (the links' centre-of-mass frames, ``body_shapes``);
 - ``/tf`` ``foxglove.FrameTransforms`` at the output rate: ``world`` -> every link of
-  ``RunResult.poses``;
+  ``RunResult.poses``, rounded to float32 precision (``_display_precision``: halves the log);
 - ``/tyre_forces`` ``foxglove.SceneUpdate`` at the output rate: one upward arrow per wheel at its
   contact point, ``ARROW_M_PER_N`` metres per newton of normal force;
 - flat numeric topics ``/truth``, ``/sensors``, ``/driver``, ``/estimator_input``,
@@ -249,7 +249,10 @@ def _columns(df: pd.DataFrame, cols: Iterable[str], what: str) -> list[list]:
     for c in cols:
         if c not in df.columns:
             raise ValueError(f"{what} has no column {c!r}")
-        out.append(df[c].to_numpy().tolist())
+        col = df[c]
+        if isinstance(col, pd.DataFrame):  # two columns of one name: which one is the signal?
+            raise ValueError(f"{what} has {col.shape[1]} columns named {c!r}")
+        out.append(col.to_numpy().tolist())
     return out
 
 
@@ -450,8 +453,17 @@ def _pose_links(poses: pd.DataFrame) -> list[str]:
     return links
 
 
+def _display_precision(values: list[float]) -> list[float]:
+    """Round to float32 precision (still stored as doubles): the simulator's poses carry ~ 50 noisy
+    mantissa bits that zstd cannot compress, and ``/tf`` was half of a log. The error is <= 6e-8
+    relative: 25 um at 400 m from the start, 6e-8 in a quaternion component, far below anything a 3D
+    view shows; nothing computes from ``/tf`` (replay reads ``/estimator_input``, bit-exact)."""
+    return np.asarray(values, dtype=np.float32).astype(np.float64).tolist()
+
+
 def _tf_messages(poses: pd.DataFrame, links: list[str]) -> Iterator[tuple[int, bytes]]:
-    cols = [_columns(poses, [f"{l}_{s}" for s in ("x", "y", "z", "qx", "qy", "qz", "qw")], "RunResult.poses")
+    cols = [[_display_precision(v) for v in
+             _columns(poses, [f"{l}_{s}" for s in ("x", "y", "z", "qx", "qy", "qz", "qw")], "RunResult.poses")]
             for l in links]
     for i, t in enumerate(poses["time_s"].to_numpy().tolist()):
         ns = _ns(t, "RunResult.poses")

@@ -186,9 +186,12 @@ def test_tf_reproduces_the_poses(result, log_bytes):
     assert set(got) == set(LINKS)
     for link, tf in got.items():
         assert tf.parent_frame_id == "world"
-        assert (tf.translation.x, tf.translation.y, tf.translation.z) == (p[f"{link}_x"], p[f"{link}_y"], p[f"{link}_z"])
-        assert (tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w) == (
-            p[f"{link}_qx"], p[f"{link}_qy"], p[f"{link}_qz"], p[f"{link}_qw"])
+        # display precision: the poses rounded to the nearest float32, exactly
+        expected = [float(np.float32(p[f"{link}_{c}"])) for c in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+        assert [tf.translation.x, tf.translation.y, tf.translation.z,
+                tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w] == expected
+        np.testing.assert_allclose(expected, [p[f"{link}_{c}"] for c in ("x", "y", "z", "qx", "qy", "qz", "qw")],
+                                   rtol=6e-8, atol=0)  # float32's half-ulp: 2^-24
 
 
 def test_tyre_force_arrows_stand_on_the_contact_points(result, log_bytes):
@@ -299,6 +302,14 @@ def test_missing_column_names_it_and_writes_nothing(result):
     with pytest.raises(ValueError, match="fz_trailer2_r_n"):
         write_run_log(bad, VEHICLE, buf)
     assert buf.getvalue() == b""
+
+
+def test_duplicate_column_names_are_refused():
+    bad = synthetic_result(1.0)
+    ts = bad.timeseries
+    bad.timeseries = pd.concat([ts, ts[["roll_rate_trailer_radps"]]], axis=1)
+    with pytest.raises(ValueError, match="2 columns named 'roll_rate_trailer_radps'"):
+        write_run_log(bad, VEHICLE, io.BytesIO())
 
 
 # --------------------------------------------------------------------------------------------------
