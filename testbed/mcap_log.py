@@ -419,7 +419,8 @@ def _tyre_force_updates(result: RunResult, vehicle: VehicleParams, links: list[s
         q = np.column_stack([np.zeros(n), -u[:, 2], u[:, 1], 1.0 + u[:, 0]])
         q /= np.linalg.norm(q, axis=1, keepdims=True)
         fz = np.asarray(_columns(ts, [f"fz_{w}_n"], "RunResult.timeseries")[0], dtype=float)
-        placed.append((w, p.tolist(), q.tolist(), fz.tolist()))
+        p32, q32 = (np.asarray(a, dtype=np.float32).astype(np.float64) for a in (p, q))  # _display_precision
+        placed.append((w, p32.tolist(), q32.tolist(), fz.tolist()))
     green, red = _colour(0.1, 0.75, 0.2, 1.0), _colour(0.9, 0.1, 0.1, 1.0)
     for i, t in enumerate(times.tolist()):
         ns = _ns(t, "RunResult.poses")

@@ -211,15 +211,16 @@ def test_tyre_force_arrows_stand_on_the_contact_points(result, log_bytes):
         # total length is F_z x 1 m / 50 kN (every load here is far above the 0.05 m minimum head)
         assert a.shaft_length + a.head_length == pytest.approx(ts[f"fz_{w}_n"] * ARROW_M_PER_N, rel=1e-12)
         # back in the world: the arrow starts at the wheel centre less its radius and points up.
-        # Tolerance 1e-9 m: two quaternion rotations of ~ 100 m vectors in double precision.
+        # Tolerance 2e-6 m: the arrow pose is stored at float32 display precision (2^-24 relative of an
+        # offset of up to ~ 16 m from the body's c.g. is 1e-6 m); its direction likewise to 1e-6.
         q_body = [p[f"{body}_q{c}"] for c in "xyzw"]
         start = np.array([p[f"{body}_{c}"] for c in "xyz"]) + _rotate(q_body, [a.pose.position.x, a.pose.position.y,
                                                                                a.pose.position.z])
         r = VEHICLE.tractor.steer.tyre.unloaded_radius_m
-        np.testing.assert_allclose(start, [p[f"wheel_{w}_x"], p[f"wheel_{w}_y"], p[f"wheel_{w}_z"] - r], atol=1e-9)
+        np.testing.assert_allclose(start, [p[f"wheel_{w}_x"], p[f"wheel_{w}_y"], p[f"wheel_{w}_z"] - r], atol=2e-6)
         o = a.pose.orientation
         direction = _rotate(q_body, _rotate((o.x, o.y, o.z, o.w), [1.0, 0.0, 0.0]))
-        np.testing.assert_allclose(direction, [0, 0, 1], atol=1e-12)
+        np.testing.assert_allclose(direction, [0, 0, 1], atol=1e-6)
 
 
 def test_metadata_and_attachments(result, log_bytes):
