@@ -70,6 +70,7 @@ __all__ = [
     "DRAWN_LINKS",
     "SLIP_V_MIN_MPS",
     "CONTACT_BREAKING_THRESHOLD_M",
+    "CONTACT_MODELS",
     "ackermann_angles",
     "quat_to_matrix",
     "euler_zyx",
@@ -89,6 +90,18 @@ v·dt from the last one on the sphere; while that is beyond the threshold (v > 2
 persistent manifold keeps adding points, up to 4 per sphere, and ``stepSimulation`` cost 3.4× more
 (72 instead of 18 contacts, measured at 22 m/s). 0.1 m keeps one point per sphere up to v·dt = 0.1 m.
 It is a process-wide Bullet global, so every ``Simulator`` sets the same value."""
+
+CONTACT_MODELS = ("bullet", "spring")
+"""Normal-force models of the tyres (``Simulator(contact=...)``):
+
+- ``"bullet"`` (default): Bullet's soft contact between each collider sphere and the road plane
+  (``contactStiffness``/``contactDamping`` = the tyre's k and c, solved implicitly by Bullet), F_z read
+  back from ``getContactPoints`` (summed over a wheel's points);
+- ``"spring"``: the same tyre law evaluated here, explicitly, per sphere: F = max(0, k δ + c δ̇) with
+  δ = r_0 − (height of the sphere's centre) for δ > 0, applied at the point below the centre; Bullet's
+  collisions with the road are switched off. No contact solve, so a step costs much less; stable while
+  dt ω_tyre ≪ 2 (ω_tyre ≈ 55–85 rad/s for the axles on their tyres: dt ω ≈ 0.06–0.09 at 1 ms).
+"""
 
 DRAWN_LINKS: tuple[str, ...] = (TRACTOR_LINK, TRAILER_LINK, *WHEEL_LINKS.values(), *AXLE_LINKS.values())
 """Links whose world poses (centre-of-mass frames) are logged: the two sprung bodies, the ten wheels
@@ -282,7 +295,7 @@ class Simulator:
 
     def __init__(self, vehicle: VehicleParams, dt_s: float = 0.001, *, initial_speed_mps: float = 0.0,
                  gravity_W=(0.0, 0.0, -G_MPS2), static_friction: float | None = None,
-                 initial_pose_W=(0.0, 0.0, 0.0), ackermann: bool = True) -> None:
+                 initial_pose_W=(0.0, 0.0, 0.0), ackermann: bool = True, contact: str = "bullet") -> None:
         if not isinstance(vehicle, VehicleParams):
             raise TypeError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and 0 < dt_s <= 0.01):
@@ -299,7 +312,12 @@ class Simulator:
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"initial_pose_W must be a finite (x, y, yaw), got {initial_pose_W!r}")
 
+        if contact not in CONTACT_MODELS:
+            raise ValueError(f"contact must be one of {', '.join(CONTACT_MODELS)}, got {contact!r}")
+        if contact == "spring" and static_friction is not None:
+            raise ValueError("static_friction needs Bullet's contacts (contact='bullet')")
         self.vehicle = vehicle
+        self.contact = contact
         self.dt_s = float(dt_s)
         self.static_friction = None if static_friction is None else float(static_friction)
         self.ackermann = bool(ackermann)
@@ -390,6 +408,15 @@ class Simulator:
         self._n_axles = len(v.axles)
         self._aero_height_m = v.aero.centre_height_m
         self._axle_slots = [np.array([WHEEL_NAMES.index(w) for w in a.wheel_names]) for a in v.axles]
+        # housing-reaction routing (step 6): a (6, 14) map from [spin torques (10), drive torques (4)]
+        # to the torque vectors on the five axle links and the tractor, times each wheel's spin axis
+        nd = len(self._drive_slots)
+        self._reaction_cols = np.concatenate([np.arange(10), self._drive_slots])
+        self._reaction_map = np.zeros((len(v.axles) + 1, 10 + nd))
+        for r_i, sl in enumerate(self._axle_slots):
+            self._reaction_map[r_i, sl] = 1.0
+        self._reaction_map[-1, 10:] = -1.0
+        self._reaction_links = [*self._axle_links, -1]
         self._k_roll = np.array([a.roll_stiffness_nm_per_rad for a in v.axles])
         self._c_roll = np.array([a.roll_damping_nms_per_rad for a in v.axles])
         self._wheelbase_m = v.tractor.steer.x_m - v.tractor.tandem_x_m
@@ -401,6 +428,25 @@ class Simulator:
         self._r_B_tractor_cg = np.array([v.tractor.cg_x_m, 0.0, v.tractor.cg_height_m]) - tr_com
         self._r_B_front_axle = np.array([v.tractor.steer.x_m, 0.0, 0.0]) - tr_com
         self._r_B_imu = imu_position_V_m(v) - tl_com
+
+        # collider spheres per wheel (for contact="spring"): lateral offsets along the spin axis
+        off = np.zeros((10, 2))
+        mask = np.zeros((10, 2), dtype=bool)
+        for i, w in enumerate(WHEEL_NAMES):
+            a = axle_of[w]
+            if a.tyres_per_side == 2:
+                off[i] = (0.5 * a.dual_spacing_m, -0.5 * a.dual_spacing_m)
+                mask[i] = True
+            else:
+                mask[i, 0] = True
+        self._sph_off, self._sph_mask = off, mask
+        self._sph_r = np.array([axle_of[w].tyre.unloaded_radius_m for w in WHEEL_NAMES])[:, None]
+        self._sph_k = np.array([axle_of[w].tyre.vertical_stiffness_n_per_m for w in WHEEL_NAMES])[:, None]
+        self._sph_c = np.array([axle_of[w].tyre.vertical_damping_ns_per_m for w in WHEEL_NAMES])[:, None]
+        self._fz_last = np.zeros(10)
+        if self.contact == "spring":
+            for lk in self._wheel_links:
+                p.setCollisionFilterPair(self.body, self.ground, lk, -1, 0, physicsClientId=c)
 
         self._configure_dynamics()
         self._set_initial_state(speed, R0=np.array([[math.cos(pose[2]), -math.sin(pose[2]), 0.0],
@@ -530,6 +576,21 @@ class Simulator:
         cy = np.where(ok, np.bincount(slot, weights=f * a[:, 2], minlength=10) / safe + vel[:, 1] * self.dt_s, pos[:, 1])
         return fz, cx, cy
 
+    def _spring_contacts(self, pos, vel, omg, yx, yy, yz):
+        """(fz (10,), contact point x, y (10,)) of the explicit tyre springs (``CONTACT_MODELS``)."""
+        off, m = self._sph_off, self._sph_mask
+        zc = pos[:, 2:3] + off * yz[:, None]                                  # sphere centre heights
+        # vertical velocity of each sphere centre: v_hub + ω × (off y_w); the spin adds nothing (ω ∥ y_w)
+        vz = vel[:, 2:3] + off * (omg[:, 0:1] * yy[:, None] - omg[:, 1:2] * yx[:, None])
+        delta = self._sph_r - zc
+        f = np.where(m & (delta > 0.0), np.maximum(self._sph_k * delta - self._sph_c * vz, 0.0), 0.0)
+        fz = f.sum(axis=1)
+        ok = fz > 0.0
+        safe = np.where(ok, fz, 1.0)
+        cx = pos[:, 0] + (f * off).sum(axis=1) / safe * yx
+        cy = pos[:, 1] + (f * off).sum(axis=1) / safe * yy
+        return fz, cx, cy
+
     def step(self, steer_rad: float = 0.0, drive_torque_total_nm: float = 0.0) -> None:
         """Advance one physics step with the driver's bicycle steer angle (rad, + left) and the total
         drive torque at the wheels (N m), both held over the step."""
@@ -554,13 +615,17 @@ class Simulator:
         phi, phid = jq[10:10 + n_ax, 0], jq[10:10 + n_ax, 1]
         phi_fw, phid_fw = jq[10 + n_ax, 0], jq[10 + n_ax, 1]
 
-        # 2. normal forces and contact points
-        fz, cx, cy = self._contacts(pos, vel)
-
         # spin axis of each wheel (its y axis, world) from the quaternion (x, y, z, w)
         yx = 2.0 * (qx * qy - qw * qz)
         yy = 1.0 - 2.0 * (qx * qx + qz * qz)
         yz = 2.0 * (qy * qz + qw * qx)
+        # 2. normal forces and contact points
+        spring = self.contact == "spring"
+        if spring:
+            fz, cx, cy = self._spring_contacts(pos, vel, omg, yx, yy, yz)
+        else:
+            fz, cx, cy = self._contacts(pos, vel)
+        self._fz_last = fz
         if self.static_friction is None:
             # 3. tyre kinematics: heading x_t = y_w × z_W (horizontal), lateral y_t = z_W × x_t
             nrm = np.hypot(yx, yy)
@@ -585,22 +650,21 @@ class Simulator:
             self._fx, self._fy = fx, fy
             Fx_W = (fx * hx - fy * hy).tolist()
             Fy_W = (fx * hy + fy * hx).tolist()
+            Fz_W = fz.tolist() if spring else [0.0] * 10        # Bullet applies its own normal force
             cxl, cyl, loaded = cx.tolist(), cy.tolist(), (fz > 0.0).tolist()
             for i, link in enumerate(self._wheel_links):
                 if loaded[i]:
-                    p.applyExternalForce(b, link, (Fx_W[i], Fy_W[i], 0.0), (cxl[i], cyl[i], 0.0), p.WORLD_FRAME,
+                    p.applyExternalForce(b, link, (Fx_W[i], Fy_W[i], Fz_W[i]), (cxl[i], cyl[i], 0.0), p.WORLD_FRAME,
                                          physicsClientId=c)
             # 6. drive (equal per drive wheel) and rolling resistance as spin-joint torques; the
             #    housing reactions go to the frame (drive) and to the road (rolling resistance)
             d = self._drive_slots
             tau_drive = open_differential_torques_nm(drive, len(d))
             tau_spin[d] += tau_drive
-            tx, ty, tz = tau_spin * yx, tau_spin * yy, tau_spin * yz
-            for axle_link, sl in zip(self._axle_links, self._axle_slots):
-                p.applyExternalTorque(b, axle_link, (float(tx[sl].sum()), float(ty[sl].sum()), float(tz[sl].sum())),
-                                      p.WORLD_FRAME, physicsClientId=c)
-            p.applyExternalTorque(b, -1, (-float(tau_drive @ yx[d]), -float(tau_drive @ yy[d]), -float(tau_drive @ yz[d])),
-                                  p.WORLD_FRAME, physicsClientId=c)
+            # rows: the axle housings (+ their wheels' spin torques), then the tractor (− the drive torques)
+            tq = (self._reaction_map * np.concatenate([tau_spin, tau_drive])) @ np.column_stack([yx, yy, yz])[self._reaction_cols]
+            for link, t3 in zip(self._reaction_links, tq.tolist()):
+                p.applyExternalTorque(b, link, t3, p.WORLD_FRAME, physicsClientId=c)
         else:
             tau_spin = None
         # 5. suspension roll springs and the fifth-wheel coupling
@@ -645,7 +709,7 @@ class Simulator:
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
         p_tl, q_tl = np.array(ls[10][0]), np.array(ls[10][1])
         v_tl, w_tl = np.array(ls[10][6]), np.array(ls[10][7])
-        fz, _, _ = self._contacts(pos[:10], vel[:10])
+        fz = self._fz_last.copy() if self.contact == "spring" else self._contacts(pos[:10], vel[:10])[0]
         q = np.array([s[0] for s in js])
         qd = np.array([s[1] for s in js])
         n_ax = len(self._roll)

@@ -34,6 +34,8 @@ def roll_spring_torque_nm(phi_rel_rad, phi_rel_rate_radps, stiffness_nm_per_rad,
 
 def lash_excess_rad(phi_rad, lash_rad):
     """The part of φ beyond the dead band ±lash: sign(φ) max(|φ| − lash, 0) (rad)."""
+    if isinstance(phi_rad, float):          # the simulator's per-step scalar: skip numpy's overhead
+        return phi_rad - min(max(phi_rad, -lash_rad), lash_rad)
     phi = np.asarray(phi_rad, dtype=float)
     return phi - np.clip(phi, -lash_rad, lash_rad)
 
@@ -43,8 +45,9 @@ def fifth_wheel_roll_torque_nm(phi_rel_rad, phi_rel_rate_radps, fw: FifthWheelPa
 
     −K_c (φ − clip(φ, −lash, lash)) − C_c φ̇: zero stiffness inside the lash, continuous in φ.
     """
+    rate = phi_rel_rate_radps if isinstance(phi_rel_rate_radps, float) else np.asarray(phi_rel_rate_radps, dtype=float)
     return (-fw.roll_stiffness_nm_per_rad * lash_excess_rad(phi_rel_rad, fw.roll_lash_rad)
-            - fw.roll_damping_nms_per_rad * np.asarray(phi_rel_rate_radps, dtype=float))
+            - fw.roll_damping_nms_per_rad * rate)
 
 
 def open_differential_torques_nm(total_nm: float, n_driven: int = 4) -> np.ndarray:

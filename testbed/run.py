@@ -1,0 +1,287 @@
+"""One simulation run: ``simulate(config) -> RunResult``, and the ``llt-testbed simulate`` command.
+
+The loop knows neither MCAP nor plots (style.md): it builds the manoeuvre's path, the driver and the
+speed controller, places the vehicle on the settling straight at speed, settles for ``settle_s`` (not
+recorded), then records ``duration_s``. Order within a recorded run:
+
+- every control period (``CONTROL_RATE_HZ``, 100 Hz): the path follower's steer angle and the speed
+  controller's drive torque from the state at that instant, held until the next control instant;
+- every physics step: ``Simulator.step``;
+- every output sample (``output_rate_hz``, t = 0 included, the last at ``duration_s``): a ``SimState``,
+  the sensor sample (``testbed.sensors``; the IMU acceleration is the mean over the output interval),
+  the truth monitor (wheel lift, rollover: ``testbed.truth``), the poses of ``DRAWN_LINKS`` and the
+  manoeuvre phase; a rollover ends the run after its sample (an outcome, not an error);
+- after the run: every ``estimator_stride / output_stride``-th sensor sample goes to each estimator
+  (``estimators.run_estimator``) and the r.m.s. errors against the truth LLT are summarised.
+
+Time: t = 0 is the end of settling, when the front axle reaches the path's origin (the vehicle starts
+``settle_s · v`` before it). Simulated time is the integer step count times ``dt_s``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from estimators.base import SAMPLE_FIELDS, estimator_label, resolve_estimator, run_estimator
+from .config import DEFAULT_ESTIMATORS, ConfigError, Event, RunConfig, RunResult
+from .driver import PathFollower, SpeedController
+from .manoeuvres import build_path
+from .metrics import rms_error
+from .params import WHEEL_NAMES, VehicleParams, default_vehicle
+from .sensors import SensorModel
+from .sim import DRAWN_LINKS, SimState, Simulator, sensor_input
+from .truth import TruthMonitor, static_wheel_loads_n
+
+__all__ = ["CONTROL_RATE_HZ", "TIMESERIES_COLUMNS", "POSE_FIELDS", "simulate", "summary_json", "cli_simulate"]
+
+CONTROL_RATE_HZ = 100.0
+"""Rate of the driver and the speed controller (Hz); fixed in time, so halving ``dt_s`` does not
+change the controllers. Must divide the physics rate."""
+
+_TRUTH_COLUMNS = (
+    "time_s", "speed_mps", "llt_a_true", "llt_b_true", "ay_trailer_mps2", "ax_trailer_mps2",
+    "roll_trailer_rad", "roll_tractor_rad", "roll_rate_trailer_radps", "articulation_rad",
+    "yaw_rate_tractor_radps", "steer_rad", "drive_torque_nm", "x_m", "y_m", "path_error_m",
+)
+TIMESERIES_COLUMNS: tuple[str, ...] = (
+    *_TRUTH_COLUMNS,
+    *(f"fz_{w}_n" for w in WHEEL_NAMES),
+    *(f"fx_{w}_n" for w in WHEEL_NAMES),
+    *(f"fy_{w}_n" for w in WHEEL_NAMES),
+    *(f for f in SAMPLE_FIELDS if f != "time_s"),
+)
+"""Columns of ``RunResult.timeseries`` (one row per output sample), SI units:
+
+- ``time_s``; ``speed_mps`` forward speed of the tractor's c.g.; ``llt_a_true``/``llt_b_true`` truth
+  LLT (conventions.md: > 0 in a left turn); ``ay_``/``ax_trailer_mps2`` the trailer c.g. acceleration
+  in its heading frame (ISO; over the last physics step); ``roll_trailer_rad``/``roll_tractor_rad``
+  sprung roll w.r.t. the road; ``roll_rate_trailer_radps`` trailer body-x rate; ``articulation_rad``
+  ψ_tractor − ψ_trailer; ``yaw_rate_tractor_radps``; ``steer_rad`` the driver's (bicycle) steer
+  angle and ``drive_torque_nm`` the total drive torque held over the next control period; ``x_m``,
+  ``y_m`` the front-axle centre in the world; ``path_error_m`` its lateral offset from the path (+ left);
+- ``fz_<wheel>_n`` normal force, ``fx_``/``fy_<wheel>_n`` tyre forces in the wheel heading frame;
+- every sensor field of ``estimators.SAMPLE_FIELDS`` (the sensor profile's output).
+"""
+POSE_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+"""``RunResult.poses`` has ``time_s`` and ``<link>_<field>`` for each of ``DRAWN_LINKS`` (centre-of-mass
+frames; quaternion x, y, z, w)."""
+
+
+def _steps_per(period_s: float, dt_s: float, what: str) -> int:
+    n = period_s / dt_s
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
+        raise ConfigError(f"{what} period ({period_s:g} s) must be a whole number of physics steps of {dt_s:g} s")
+    return k
+
+
+def _none_if_nan(x: float) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact: str = "bullet") -> RunResult:
+    """Simulate one run (module docstring) and return its ``RunResult``.
+
+    ``vehicle`` overrides the truth model (default: ``default_vehicle(config.loading)``); ``contact``
+    selects the tyre normal-force model (``testbed.sim.CONTACT_MODELS``). Raises
+    ``ConfigError`` for a configuration that cannot run and ``testbed.sim.SimulationError`` on a
+    divergence; a rollover ends the run cleanly (``summary["rolled_over"]``).
+    """
+    if not isinstance(config, RunConfig):
+        raise TypeError(f"config must be a RunConfig, got {type(config).__name__}")
+    wall0 = time.perf_counter()
+    veh = vehicle if vehicle is not None else default_vehicle(config.loading)
+    if not isinstance(veh, VehicleParams):
+        raise TypeError(f"vehicle must be a VehicleParams, got {type(veh).__name__}")
+    dt = config.dt_s
+    v0 = config.speed_mps
+    ctrl_stride = _steps_per(1.0 / CONTROL_RATE_HZ, dt, "control (100 Hz)")
+    out_stride = config.output_stride
+    est_every = config.estimator_stride // out_stride
+    dt_ctrl = ctrl_stride * dt
+    dt_out = out_stride * dt
+
+    # --- estimators first: a bad name fails before any simulation ------------------------------
+    est_classes = []
+    for spec in config.estimators:
+        cls = resolve_estimator(spec)
+        label = estimator_label(cls, spec)
+        if any(label == lab for lab, _ in est_classes):
+            raise ConfigError(f"two estimators share the name {label!r}")
+        est_classes.append((label, cls))
+
+    path = build_path(config.manoeuvre, v0, config.duration_s, config.settle_s, config.manoeuvre_params)
+    tr = veh.tractor
+    follower = PathFollower(path, tr.steer.x_m - tr.tandem_x_m)
+    speed_ctrl = SpeedController(v0, veh)
+    rng = config.rng()
+    sensors = SensorModel(config.sensors, rng, dt_out, rolling_radius_m=tr.steer.tyre.rolling_radius_m)
+    monitor = TruthMonitor(static_wheel_loads_n(veh))
+
+    x_front0 = -v0 * config.settle_s                 # front axle on the settling straight
+    n_settle = config.n_settle_steps
+    n_rec = config.n_steps
+    events: list[Event] = []
+    rows: list[list[float]] = []
+    pose_rows: list[list[float]] = []
+    steer, torque = 0.0, 0.0
+    state: SimState | None = None
+    prev_out: SimState | None = None
+    phase: str | None = None
+    rolled = False
+
+    with Simulator(veh, dt, initial_speed_mps=v0, initial_pose_W=(x_front0 - tr.steer.x_m, 0.0, 0.0),
+                   contact=contact) as sim:
+        def control(st: SimState) -> None:
+            nonlocal steer, torque
+            steer = follower.steer_angle(st.p_W_front_axle_m[:2], st.yaw_tractor_rad, st.speed_mps, dt_ctrl)
+            torque = speed_ctrl.torque_nm(st.speed_mps, dt_ctrl)
+
+        # --- settle (not recorded) ---------------------------------------------------------------
+        for k in range(n_settle):
+            at_ctrl = k % ctrl_stride == 0
+            keep = n_settle - k == out_stride          # the state one output interval before t = 0
+            if at_ctrl or keep:
+                st = sim.state()
+                if at_ctrl:
+                    control(st)
+                if keep:
+                    prev_out = st
+            sim.step(steer, torque)
+
+        # --- recorded run -------------------------------------------------------------------------
+        for k in range(n_rec + 1):
+            at_ctrl = k % ctrl_stride == 0
+            at_out = k % out_stride == 0
+            if at_ctrl or at_out:
+                state = sim.state()
+                if at_ctrl:
+                    control(state)
+            if at_out:
+                t = k * dt
+                sample = sensors.sample(sensor_input(state, prev_out))
+                prev_out = state
+                s_front = follower.last_s_m
+                lab = path.phase_at(s_front) if math.isfinite(s_front) else path.phases[0][1]
+                if lab != phase:
+                    events.append(Event(t, "phase", f"manoeuvre phase: {lab}"))
+                    phase = lab
+                for ev in monitor.update(t, state.fz_n, state.roll_tractor_rad, state.roll_trailer_rad):
+                    events.append(ev)
+                rows.append(_row(t, state, steer, torque, follower.last_lateral_error_m, sample))
+                pr = [t]
+                for name, (pos, quat) in sim.link_poses(DRAWN_LINKS).items():
+                    pr.extend(pos.tolist())
+                    pr.extend(quat.tolist())
+                pose_rows.append(pr)
+                if monitor.rolled_over:
+                    rolled = True
+                    break
+            if k < n_rec:
+                sim.step(steer, torque)
+
+    timeseries = pd.DataFrame(rows, columns=list(TIMESERIES_COLUMNS))
+    poses = pd.DataFrame(pose_rows, columns=["time_s", *(f"{lk}_{f}" for lk in DRAWN_LINKS for f in POSE_FIELDS)])
+    samples = timeseries.iloc[::est_every][[*SAMPLE_FIELDS, "llt_a_true", "llt_b_true"]].reset_index(drop=True)
+
+    from estimators.nominal import NominalParams  # local: only needed when estimators run
+
+    estimates: dict[str, pd.DataFrame] = {}
+    rms: dict[str, dict[str, float | None]] = {}
+    for label, cls in est_classes:
+        est = cls(NominalParams(), dt_s=1.0 / config.estimator_rate_hz)
+        table = run_estimator(est, samples)
+        estimates[label] = table
+        rms[label] = {s: _none_if_nan(rms_error(samples[f"{s}_true"].to_numpy(), table[s].to_numpy()))
+                      for s in ("llt_a", "llt_b")}
+
+    wall = time.perf_counter() - wall0
+    simulated = (n_settle + (len(rows) - 1) * out_stride) * dt
+    summary: dict[str, Any] = {
+        "run_id": config.run_id,
+        "rolled_over": rolled,
+        "rollover_time_s": monitor.rollover_time_s,
+        "rollover_unit": monitor.rollover_unit,
+        "wheel_lift_time_s": dict(monitor.unit_lift_time_s),
+        "wheel_lift_time_by_wheel_s": dict(monitor.wheel_lift_time_s),
+        "max_abs_llt_a_true": _none_if_nan(float(np.nanmax(np.abs(timeseries["llt_a_true"])))),
+        "max_abs_llt_b_true": _none_if_nan(float(np.nanmax(np.abs(timeseries["llt_b_true"])))),
+        "max_abs_ay_trailer_mps2": float(np.max(np.abs(timeseries["ay_trailer_mps2"]))),
+        "max_abs_path_error_m": float(np.nanmax(np.abs(timeseries["path_error_m"]))),
+        "duration_recorded_s": float(timeseries["time_s"].iloc[-1]),
+        "n_samples": int(len(samples)),
+        "rms": rms,
+        "config": config.to_dict(),
+        "timing": {"wall_time_s": wall, "simulated_s": simulated,
+                   "real_time_factor": simulated / wall if wall > 0 else None},
+    }
+    return RunResult(config=config, timeseries=timeseries, poses=poses, samples=samples, estimates=estimates,
+                     events=events, summary=summary)
+
+
+def _row(t: float, st: SimState, steer: float, torque: float, path_error: float, sample: dict) -> list[float]:
+    row = [t, st.speed_mps, st.llt_a, st.llt_b, st.ay_trailer_mps2, st.ax_trailer_mps2, st.roll_trailer_rad,
+           st.roll_tractor_rad, st.roll_rate_trailer_radps, st.articulation_rad, st.yaw_rate_tractor_radps,
+           steer, torque, float(st.p_W_front_axle_m[0]), float(st.p_W_front_axle_m[1]), path_error]
+    row.extend(st.fz_n.tolist())
+    row.extend(st.fx_n.tolist())
+    row.extend(st.fy_n.tolist())
+    row.extend(sample[f] for f in SAMPLE_FIELDS if f != "time_s")
+    return row
+
+
+def summary_json(summary: dict) -> str:
+    """The summary as JSON (numpy scalars converted; NaN written as null)."""
+    def conv(o):
+        if isinstance(o, dict):
+            return {str(k): conv(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [conv(v) for v in o]
+        if isinstance(o, (np.floating, float)):
+            return float(o) if math.isfinite(o) else None
+        if isinstance(o, np.integer):
+            return int(o)
+        if isinstance(o, np.bool_):
+            return bool(o)
+        return o
+    return json.dumps(conv(summary), indent=2, sort_keys=True)
+
+
+def cli_simulate(args) -> int:
+    """``llt-testbed simulate``: build the ``RunConfig`` from the parsed arguments, simulate, write
+    ``DIR/timeseries.csv`` and ``DIR/summary.json`` (and ``DIR/run.mcap`` with ``--mcap``)."""
+    config = RunConfig(
+        manoeuvre=args.manoeuvre, loading=args.loading, speed_kmh=args.speed_kmh,
+        duration_s=args.duration_s, dt_s=args.dt_s, sensors=args.sensors,
+        estimators=tuple(args.estimator) if args.estimator else DEFAULT_ESTIMATORS, seed=args.seed)
+    out = FsPath(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} exists and is not a folder")
+    result = simulate(config)
+    out.mkdir(parents=True, exist_ok=True)
+    result.timeseries.to_csv(out / "timeseries.csv", index=False, float_format="%.10g")
+    (out / "summary.json").write_text(summary_json(result.summary) + "\n", encoding="utf-8")
+    written = ["timeseries.csv", "summary.json"]
+    if getattr(args, "mcap", False):
+        try:
+            from .mcap_log import write_run_log
+        except ImportError as exc:  # the logging helper's module is optional here
+            print(f"llt-testbed simulate: MCAP log skipped ({exc})", file=sys.stderr)
+        else:
+            with open(out / "run.mcap", "wb") as fh:
+                write_run_log(result, default_vehicle(config.loading), fh)
+            written.append("run.mcap")
+    s = result.summary
+    rolled = f"rolled over at {s['rollover_time_s']:.2f} s ({s['rollover_unit']})" if s["rolled_over"] else "no rollover"
+    print(f"{config.run_id}: {s['duration_recorded_s']:.2f} s simulated, {rolled}, "
+          f"max |LLT_A| {s['max_abs_llt_a_true']:.3f}, max |LLT_B| {s['max_abs_llt_b_true']:.3f}, "
+          f"wall {s['timing']['wall_time_s']:.1f} s; wrote {', '.join(written)} to {out}")
+    return 0
