@@ -17,8 +17,8 @@ Topics (``TOPICS`` and ``estimate_topic`` / ``error_topic``):
   ``<axle>_axle`` (the links' centre-of-mass frames, ``body_shapes``);
 - ``/tf`` ``foxglove.FrameTransforms`` at the output rate: ``world`` -> every link of
   ``RunResult.poses``, rounded to float32 precision (``_display_precision``: halves the log);
-- ``/tyre_forces`` ``foxglove.SceneUpdate`` at the output rate: one upward arrow per wheel at its
-  contact point, ``ARROW_M_PER_N`` metres per newton of normal force;
+- ``/tyre_forces`` ``foxglove.SceneUpdate`` at ``TYRE_FORCE_RATE_HZ`` (25 Hz, a reduced rate): one
+  upward arrow per wheel at its contact point, ``ARROW_M_PER_N`` metres per newton of normal force;
 - flat numeric topics ``/truth``, ``/sensors``, ``/driver``, ``/estimator_input``,
   ``/estimates/<name>``, ``/errors/<name>``: one scalar field per signal, so a Plot panel reads
   ``/truth.llt_a``, ``/estimates/kamnik2003.llt_a`` and ``/errors/kamnik2003.llt_a`` side by side;
