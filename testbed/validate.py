@@ -6,19 +6,19 @@ compared with a closed form of ``testbed.rollplane`` built from the same ``Vehic
 - **statics at rest** (each loading of the tilt set): |ΣF_z − m g| / m g ≤ 0.5 % (pybullet-facts.md:
   the contact normal forces summed over every point of every wheel), and each axle group's load
   (steer, drive tandem, trailer tandem) within 2 % of the lever rule (``rollplane.static_axle_loads``).
-- **steady turning** (ISO 14792-style, a very slow spiral at 0.005 g/s into a circle at 80 % of the
-  model's rollover threshold): the simulated LLT_B against ``rollplane.steady_state`` at the
-  simulator's own trailer lateral acceleration, relative error ≤ 5 % at every point from 20 % to 80 %
-  of the threshold.
+- **steady turning** (ISO 14792: a circle of R = 100 m, speed raised in steps so that v²/R runs
+  through 20 %, 30 %, ..., 80 % of the model's rollover threshold, each step held until steady): the
+  simulated LLT_B against ``rollplane.steady_state`` at the simulator's own trailer lateral
+  acceleration (``SimState.ay_trailer_mps2``), relative error ≤ 5 % at every step.
 - **tilt table** (SAE J2180-style): at rest with Bullet's Coulomb friction holding the wheels
   (``static_friction``), the gravity vector tilted about the vehicle's x axis, fast to 70 % of the
   model's threshold, then at 0.5°/s; SRT = tan θ when |LLT_B| first reaches 0.99 (all uphill trailer
   wheels at ~0 load). Checks: full load in [0.28, 0.40] g (vehicle-data.md section 3: 0.30–0.40 g
   for a loaded tractor-semitrailer) and below the model's SSF; upward < full < downward; and each
   tilt SRT within ``TILT_REL_TOL`` of ``rollplane.tilt_threshold_g`` at the same level 0.99.
-- **time step**: a 15 s double lane change at dt = 1 ms and 0.5 ms, r.m.s. difference of LLT_B on the
-  common 100 Hz output grid < 0.02.
-- **determinism**: the same configuration twice gives identical timeseries (exact equality).
+- **time step**: a 15 s double lane change (full, 80 km/h, ``DLC_PARAMS``) through ``testbed.run.simulate``
+  at dt = 1 ms and 0.5 ms, r.m.s. difference of LLT_B on the common 100 Hz output grid < 0.02.
+- **determinism**: the same ``RunConfig`` twice gives identical timeseries (exact equality).
 
 The checks are honest: no parameter or tolerance is tuned to make one pass. A failing check is a
 finding to report (e.g. a full-load SRT below the 0.28 g window comes from the truth model's
@@ -52,6 +52,7 @@ __all__ = [
     "dt_halving_rms",
     "determinism_max_diff",
     "run_validation",
+    "STAGES",
     "format_table",
     "cli_validate",
     "STATIC_SUM_TOL",
@@ -194,18 +195,49 @@ def _rest_from_samples(vehicle: VehicleParams, fz_samples: Sequence[np.ndarray])
     return RestResult(float(np.sum(fz)), vehicle.weight_n, _group_loads(fz), rollplane.static_axle_loads(vehicle))
 
 
-def rest_loads(vehicle: VehicleParams, *, dt_s: float = 0.001, settle_s: float = 1.5, average_s: float = 0.25,
-               static_friction: float = 1.05) -> RestResult:
-    """Settle the vehicle at rest on level ground (Coulomb friction holding the wheels) and average
-    the wheel loads over the last ``average_s``."""
-    n_settle, n_avg = int(round(settle_s / dt_s)), int(round(average_s / dt_s))
-    samples = []
-    with _simulator(vehicle, dt_s, initial_speed_mps=0.0, static_friction=static_friction) as sim:
-        for i in range(n_settle):
+SETTLE_WINDOW_S = 2.5
+"""Rest is judged, and the rest loads averaged, over this window: more than one period of the loaded
+trailer's roll mode (about 2 s), so an oscillation that is left averages out."""
+SETTLE_LLT_RANGE = 0.004
+"""At rest when LLT_B varies by less than this over the window (and ΣF_z by less than 0.1 % of m g)."""
+SETTLE_MAX_S = 40.0
+
+
+def _settle(sim, vehicle: VehicleParams, dt_s: float, *, min_s: float = 1.5) -> tuple[RestResult, float]:
+    """Step at rest until the vehicle is still, then return the rest loads (window means) and the time.
+
+    The simulator starts upright at the symmetric static ride height; a load offset (leftward,
+    rightward) then rolls the vehicle in a lightly damped roll mode (ζ ≈ 0.05, amplitude falling to
+    about 2/3 per period) that takes about 20 s to die out, so rest is detected, not assumed: LLT_B
+    within ``SETTLE_LLT_RANGE`` and ΣF_z within 0.1 % over the last ``SETTLE_WINDOW_S``."""
+    every = max(1, int(round(0.01 / dt_s)))
+    n_win = int(round(SETTLE_WINDOW_S / (every * dt_s)))
+    fz_hist: list[np.ndarray] = []
+    llt_hist: list[float] = []
+    k = 0
+    while True:
+        for _ in range(every):
             sim.step()
-            if i >= n_settle - n_avg:
-                samples.append(np.array(sim.state().fz_n, dtype=float))
-    return _rest_from_samples(vehicle, samples)
+        k += every
+        st = sim.state()
+        fz_hist.append(np.array(st.fz_n, dtype=float))
+        llt_hist.append(float(st.llt_b))
+        t = k * dt_s
+        if t >= max(min_s, SETTLE_WINDOW_S) and len(llt_hist) >= n_win:
+            lw = np.asarray(llt_hist[-n_win:])
+            tot = np.sum(np.asarray(fz_hist[-n_win:]), axis=1)
+            if (np.ptp(lw) < SETTLE_LLT_RANGE and np.ptp(tot) < 1e-3 * vehicle.weight_n) or t >= SETTLE_MAX_S:
+                return _rest_from_samples(vehicle, fz_hist[-n_win:]), t
+        if len(fz_hist) > 2 * n_win:
+            del fz_hist[:-n_win], llt_hist[:-n_win]
+
+
+def rest_loads(vehicle: VehicleParams, *, dt_s: float = 0.001, static_friction: float = 1.05) -> RestResult:
+    """Settle the vehicle at rest on level ground (Coulomb friction holding the wheels) and return
+    the wheel loads averaged over the last ``SETTLE_WINDOW_S`` (``_settle``)."""
+    with _simulator(vehicle, dt_s, initial_speed_mps=0.0, static_friction=static_friction) as sim:
+        rest, _ = _settle(sim, vehicle, dt_s)
+    return rest
 
 
 @dataclass(frozen=True)
@@ -235,7 +267,8 @@ def tilt_test(vehicle: VehicleParams, *, dt_s: float = 0.001, static_friction: f
     Gravity in the world frame g_W = (0, ∓g sin θ, −g cos θ) (right side downhill for ``"right"``:
     the side a left turn loads), θ raised smoothly to ``fast_fraction`` of the model's tan θ, held
     ``dwell_s``, then raised at ``slow_rate_deg_s`` until |LLT_B| ≥ ``level`` or θ passes ``margin``
-    times the model's threshold angle. The first ``settle_s`` at θ = 0 also give the rest loads.
+    times the model's threshold angle. The settling at θ = 0 (at least ``settle_s``, until still:
+    ``_settle``) also gives the rest loads.
     """
     if downhill not in ("left", "right"):
         raise ValueError(f"downhill must be 'left' or 'right', got {downhill!r}")
@@ -245,16 +278,10 @@ def tilt_test(vehicle: VehicleParams, *, dt_s: float = 0.001, static_friction: f
     th_fast = math.atan(fast_fraction * tan_model)
     th_max = margin * th_model
     rate = math.radians(slow_rate_deg_s)
-    n_settle, n_avg = int(round(settle_s / dt_s)), int(round(0.25 / dt_s))
     every = max(1, int(round(0.005 / dt_s)))          # LLT_B read every 5 ms of the slow ramp
-    samples = []
     srt, theta_lift = math.nan, math.nan
     with _simulator(vehicle, dt_s, initial_speed_mps=0.0, static_friction=static_friction) as sim:
-        for i in range(n_settle):
-            sim.step()
-            if i >= n_settle - n_avg and (n_settle - 1 - i) % every == 0:
-                samples.append(np.array(sim.state().fz_n, dtype=float))
-        rest = _rest_from_samples(vehicle, samples)
+        rest, settle_s = _settle(sim, vehicle, dt_s, min_s=settle_s)
         k = 0
         prev_theta, prev_llt = 0.0, -math.inf
         n_fast = int(round((fast_s + dwell_s) / dt_s))
@@ -466,84 +493,108 @@ def _log(progress: Callable[[str], None] | None, msg: str) -> None:
         progress(msg)
 
 
-def run_validation(*, quick: bool = False, progress: Callable[[str], None] | None = None) -> ValidationReport:
-    """Run every check (``quick``: the subset the test suite affords: tilt and statics for full, upward
-    and downward, one steady-turn loading, a shorter lane change for dt halving and determinism)."""
+STAGES = ("tilt", "steady", "dt", "determinism")
+"""Stages of ``run_validation``: statics + tilt table, steady circle, time-step halving, determinism."""
+
+
+def run_validation(*, quick: bool = False, progress: Callable[[str], None] | None = None,
+                   stages: Sequence[str] = STAGES) -> ValidationReport:
+    """Run the checks of ``stages`` (default: all). ``quick``: the subset the test suite affords (tilt
+    and statics for full, upward and downward; the steady circle for full; a 10 s lane change for
+    dt halving and determinism). A stage whose simulation raises is reported as one failed check
+    ``"<stage>: completed"`` with the error in ``details["errors"]``; the other stages still run."""
+    unknown = [s for s in stages if s not in STAGES]
+    if unknown:
+        raise ValueError(f"unknown validation stage {unknown[0]!r}; known: {', '.join(STAGES)}")
     t0 = time.perf_counter()
     checks: list[Check] = []
-    details: dict[str, Any] = {"quick": quick, "timings_s": {}}
+    details: dict[str, Any] = {"quick": quick, "timings_s": {}, "errors": {}}
     tilt_set = TILT_LOADINGS_QUICK if quick else tuple(LOADINGS)
     steady_set = STEADY_LOADINGS_QUICK if quick else STEADY_LOADINGS_FULL
-    dlc_s = 8.0 if quick else 15.0
-
-    # --- model values ---------------------------------------------------------------------------
+    dlc_s = 10.0 if quick else 15.0
+    srt_sim: dict[str, float] = {}
     srt_model, srt_steady, ssf = {}, {}, {}
-    for name in tilt_set:
+    shared: dict[str, Any] = {}
+
+    def stage(key: str, fn: Callable[[], None]) -> None:
+        ts = time.perf_counter()
+        try:
+            fn()
+        except Exception as exc:    # a broken simulation is a failed check, not a crashed report
+            details["errors"][key] = f"{type(exc).__name__}: {exc}"
+            checks.append(Check(f"{key}: completed", math.nan, "no error", False))
+            _log(progress, f"{key}: ERROR {type(exc).__name__}: {exc}")
+        details["timings_s"][key] = time.perf_counter() - ts
+
+    # --- statics and tilt table -------------------------------------------------------------------
+    def tilt_one(name: str) -> None:
         v = default_vehicle(name)
         srt_model[name] = rollplane.tilt_threshold_g(v, level=LIFT_LEVEL)
         srt_steady[name] = rollplane.rollover_threshold_g(v)
         ssf[name] = rollplane.static_stability_factor(v)
-
-    # --- statics and tilt -------------------------------------------------------------------------
-    srt_sim: dict[str, float] = {}
-    tilt_details = {}
-    for name in tilt_set:
-        ts = time.perf_counter()
-        r = tilt_test(default_vehicle(name))
-        details["timings_s"][f"tilt[{name}]"] = time.perf_counter() - ts
+        r = tilt_test(v)
         srt_sim[name] = r.srt_g
-        tilt_details[name] = {"srt_g": r.srt_g, "theta_deg": r.theta_deg, "sim_time_s": r.sim_time_s,
-                              "rest_total_n": r.rest.fz_total_n, "weight_n": r.rest.weight_n,
-                              "rest_group_n": dict(r.rest.group_n), "model_group_n": dict(r.rest.group_model_n)}
+        details.setdefault("tilt", {})[name] = {
+            "srt_g": r.srt_g, "theta_deg": r.theta_deg, "sim_time_s": r.sim_time_s,
+            "rest_total_n": r.rest.fz_total_n, "weight_n": r.rest.weight_n,
+            "rest_group_n": dict(r.rest.group_n), "model_group_n": dict(r.rest.group_model_n)}
         checks.append(_le(f"rest[{name}] |sum Fz - m g| / m g", r.rest.total_rel_err, STATIC_SUM_TOL))
         for g, e in r.rest.group_rel_err.items():
             checks.append(_le(f"rest[{name}] {g} group load rel. error", e, STATIC_GROUP_TOL))
         rel = abs(r.srt_g - srt_model[name]) / srt_model[name] if math.isfinite(r.srt_g) else math.nan
         checks.append(_le(f"tilt[{name}] SRT vs model {srt_model[name]:.4f} g, rel. error", rel, TILT_REL_TOL))
-        _log(progress, f"tilt {name}: SRT {r.srt_g:.4f} g (model {srt_model[name]:.4f} g), "
-                       f"{details['timings_s'][f'tilt[{name}]']:.1f} s")
-    details["tilt"] = tilt_details
-    if "full" in srt_sim:
-        lo, hi = FULL_SRT_WINDOW_G
-        s = srt_sim["full"]
-        checks.append(Check("tilt[full] SRT (g) in window", s, f"[{lo}, {hi}]", bool(math.isfinite(s) and lo <= s <= hi)))
-        checks.append(Check("tilt[full] SRT (g) below the model's SSF", s, f"< {ssf['full']:.4f}",
-                            bool(math.isfinite(s) and s < ssf["full"])))
-    if all(k in srt_sim for k in ("upward", "full", "downward")):
-        gap = min(srt_sim["full"] - srt_sim["upward"], srt_sim["downward"] - srt_sim["full"])
-        checks.append(Check("tilt SRT order upward < full < downward (min gap, g)", gap, "> 0",
-                            bool(math.isfinite(gap) and gap > 0)))
+        _log(progress, f"tilt {name}: SRT {r.srt_g:.4f} g (model {srt_model[name]:.4f} g)")
 
-    # --- steady turning ---------------------------------------------------------------------------
-    steady_details = {}
-    for name in steady_set:
-        ts = time.perf_counter()
+    if "tilt" in stages:
+        for name in tilt_set:
+            stage(f"tilt[{name}]", lambda name=name: tilt_one(name))
+        if "full" in srt_sim:
+            lo, hi = FULL_SRT_WINDOW_G
+            s = srt_sim["full"]
+            checks.append(Check("tilt[full] SRT (g) in window", s, f"[{lo}, {hi}]",
+                                bool(math.isfinite(s) and lo <= s <= hi)))
+            checks.append(Check("tilt[full] SRT (g) below the model's SSF", s, f"< {ssf['full']:.4f}",
+                                bool(math.isfinite(s) and s < ssf["full"])))
+        if all(k in srt_sim for k in ("upward", "full", "downward")):
+            gap = min(srt_sim["full"] - srt_sim["upward"], srt_sim["downward"] - srt_sim["full"])
+            checks.append(Check("tilt SRT order upward < full < downward (min gap, g)", gap, "> 0",
+                                bool(math.isfinite(gap) and gap > 0)))
+
+    # --- steady circle ----------------------------------------------------------------------------
+    def steady_one(name: str) -> None:
         pts, facts = steady_circle(name)
-        details["timings_s"][f"steady[{name}]"] = time.perf_counter() - ts
         errs = [p.rel_err for p in pts]
         worst = max(errs) if errs and all(math.isfinite(e) for e in errs) else math.nan
-        steady_details[name] = {**facts, "points": [
+        details.setdefault("steady", {})[name] = {**facts, "points": [
             {"fraction": p.fraction, "speed_kmh": 3.6 * p.speed_mps, "ay_g": p.ay_mps2 / G_MPS2,
              "llt_b_sim": p.llt_b_sim, "llt_b_model": p.llt_b_model, "rel_err": p.rel_err,
              "ay_drift_g": p.ay_drift_mps2 / G_MPS2} for p in pts]}
         checks.append(_le(f"steady[{name}] max |LLT_B sim - model| / model, 0.2-0.8 SRT", worst, STEADY_REL_TOL))
-        _log(progress, f"steady {name}: worst rel. error {worst:.4f}, {details['timings_s'][f'steady[{name}]']:.1f} s")
-    details["steady"] = steady_details
+        _log(progress, f"steady {name}: worst rel. error {worst:.4f}")
+
+    if "steady" in stages:
+        for name in steady_set:
+            stage(f"steady[{name}]", lambda name=name: steady_one(name))
 
     # --- time step and determinism ----------------------------------------------------------------
-    ts = time.perf_counter()
-    rms, facts = dt_halving_rms(dlc_s)
-    first = facts.pop("_result_1ms")
-    details["timings_s"]["dt_halving"] = time.perf_counter() - ts
-    details["dt_halving"] = {**facts, "duration_s": dlc_s, "speed_kmh": DLC_SPEED_KMH, "params": dict(DLC_PARAMS)}
-    ok = math.isfinite(rms) and rms < DT_RMS_TOL
-    checks.append(Check(f"dt 1 ms vs 0.5 ms: r.m.s. LLT_B difference ({dlc_s:g} s DLC)", rms, f"< {DT_RMS_TOL}", bool(ok)))
-    _log(progress, f"dt halving: rms {rms:.5f}, {details['timings_s']['dt_halving']:.1f} s")
-    ts = time.perf_counter()
-    diff = determinism_max_diff(first, dlc_s)
-    details["timings_s"]["determinism"] = time.perf_counter() - ts
-    checks.append(Check("determinism: max |difference| of two identical runs", diff, "== 0", bool(diff == 0.0)))
-    _log(progress, f"determinism: max diff {diff:g}, {details['timings_s']['determinism']:.1f} s")
+    def dt_stage() -> None:
+        rms, facts = dt_halving_rms(dlc_s)
+        shared["first"] = facts.pop("_result_1ms")
+        details["dt_halving"] = {**facts, "rms": rms, "duration_s": dlc_s, "speed_kmh": DLC_SPEED_KMH,
+                                 "params": dict(DLC_PARAMS)}
+        checks.append(Check(f"dt 1 ms vs 0.5 ms: r.m.s. LLT_B difference ({dlc_s:g} s DLC)", rms,
+                            f"< {DT_RMS_TOL}", bool(math.isfinite(rms) and rms < DT_RMS_TOL)))
+        _log(progress, f"dt halving: rms {rms:.5f}")
+
+    def determinism_stage() -> None:
+        diff = determinism_max_diff(shared.get("first"), dlc_s)
+        checks.append(Check("determinism: max |difference| of two identical runs", diff, "== 0", bool(diff == 0.0)))
+        _log(progress, f"determinism: max diff {diff:g}")
+
+    if "dt" in stages:
+        stage("dt", dt_stage)
+    if "determinism" in stages:
+        stage("determinism", determinism_stage)
 
     return ValidationReport(checks=tuple(checks), srt_g=srt_sim, srt_model_g=srt_model,
                             srt_steady_model_g=srt_steady, ssf=ssf, details=details,
