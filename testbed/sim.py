@@ -30,12 +30,12 @@ Per step, in this order (``step``):
    spin) at the contact point, in the wheel heading frame (x = spin axis × road normal) → κ, α
    (``testbed.tyre``);
 4. ``tyre_forces`` → ``applyExternalForce`` at the contact points;
-5. suspension roll spring/damper on each roll joint, fifth-wheel roll coupling with lash
-   (``testbed.suspension``);
-6. drive torque, equal on the four drive wheels (open and inter-axle differentials), and rolling
+5. drive torque, equal on the four drive wheels (open and inter-axle differentials), and rolling
    resistance on every wheel, as spin-joint torques; their reactions on the axle housings are routed
    where the hardware sends them: the drive reaction to the tractor frame (torque rods, engine mount),
    the rolling-resistance moment to the road (so a walking-beam bogie is not wound up by either);
+6. suspension roll spring/damper on each roll joint, fifth-wheel roll coupling with lash
+   (``testbed.suspension``), sent with the spin torques in one ``TORQUE_CONTROL`` call;
 7. steering: the two steer joints position-controlled to the Ackermann angles of the driver's
    bicycle angle (re-sent only when it changes; a position motor persists);
 8. aerodynamic drag on the tractor at ``AeroParams.centre_height_m``;
@@ -445,6 +445,15 @@ class Simulator:
         self._sph_c = np.array([axle_of[w].tyre.vertical_damping_ns_per_m for w in WHEEL_NAMES])[:, None]
         self._fz_last = np.zeros(10)
         if self.contact == "spring":
+            # explicit springs: an axle hopping on its tyres must stay far inside dt ω < 2
+            for a in v.axles:
+                k_ax = 2 * a.side_vertical_stiffness_n_per_m
+                c_ax = 2 * a.tyres_per_side * a.tyre.vertical_damping_ns_per_m
+                w_hop = math.sqrt(k_ax / a.unsprung_mass_kg)
+                if self.dt_s * w_hop > 0.5 or self.dt_s * c_ax / a.unsprung_mass_kg > 1.0:
+                    raise ValueError(f"contact='spring' needs dt_s * omega_hop <= 0.5 and dt_s * c / m <= 1 on axle "
+                                     f"{a.name} (got {self.dt_s * w_hop:.3g} and {self.dt_s * c_ax / a.unsprung_mass_kg:.3g}); "
+                                     f"use contact='bullet' or a smaller dt_s")
             for lk in self._wheel_links:
                 p.setCollisionFilterPair(self.body, self.ground, lk, -1, 0, physicsClientId=c)
 
@@ -656,7 +665,7 @@ class Simulator:
                 if loaded[i]:
                     p.applyExternalForce(b, link, (Fx_W[i], Fy_W[i], Fz_W[i]), (cxl[i], cyl[i], 0.0), p.WORLD_FRAME,
                                          physicsClientId=c)
-            # 6. drive (equal per drive wheel) and rolling resistance as spin-joint torques; the
+            # 5. drive (equal per drive wheel) and rolling resistance as spin-joint torques; the
             #    housing reactions go to the frame (drive) and to the road (rolling resistance)
             d = self._drive_slots
             tau_drive = open_differential_torques_nm(drive, len(d))
@@ -667,7 +676,7 @@ class Simulator:
                 p.applyExternalTorque(b, link, t3, p.WORLD_FRAME, physicsClientId=c)
         else:
             tau_spin = None
-        # 5. suspension roll springs and the fifth-wheel coupling
+        # 6. suspension roll springs and the fifth-wheel coupling
         tau_roll = roll_spring_torque_nm(phi, phid, self._k_roll, self._c_roll).tolist()
         tau_fw = float(fifth_wheel_roll_torque_nm(phi_fw, phid_fw, self.vehicle.fifth_wheel))
         if tau_spin is not None:
