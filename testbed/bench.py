@@ -1,0 +1,899 @@
+"""``llt-testbed bench [--json FILE] [--quick]``: the testbed's performance, side by side on this machine.
+
+Every figure is measured in one invocation so that the ratios compare costs on the same machine at the
+same moment. What is measured, and how:
+
+- **Step costs** (``step_costs``): one ``Simulator`` (the run's vehicle, at speed, settled on the
+  straight with the speed controller) is saved with ``p.saveState``; then, interleaved A B C A B C …,
+  A = a block of bare ``p.stepSimulation`` calls from that state (same model, same contacts, nothing
+  else), B = a block of ``Simulator.step`` from the same state, C = a whole ``simulate()`` run
+  (everything a run does per step: tyres, springs, driveline, driver, sensors, truth, recording,
+  estimators, set-up) divided by its physics steps. Costs are per-thread CPU time
+  (``time.thread_time``: the machine is shared, and a preempted thread is not charged); wall times
+  are kept in the details. Medians over the repeats.
+- **Real-time factor** (``realtime_run``): a 15 s double lane change at 1 kHz (plus its settling, which
+  is simulated too) in a fresh worker process of its own (one core), then its MCAP log written to
+  memory: simulated time / wall time, and the log's share of simulate + log. The same worker reports
+  its peak resident memory (``RUSAGE_SELF``).
+- **Estimators** (``estimator_costs``): every built-in estimator over that run's estimator samples,
+  ``step`` per sample.
+- **Campaign** (``campaign_throughput``): a small campaign built in memory (``parse_campaign``), run
+  with 1 and with 2 local workers into temporary folders (no report), runs per minute and the parallel
+  efficiency T₁ / (2 T₂); the report is timed on its own afterwards. Peak worker memory from
+  ``RUSAGE_CHILDREN`` after the pools are gone.
+- **Replay** (``replay``): the 1-worker campaign's logs with their own estimators, runs per second.
+- **Paper campaign** (``extrapolate_paper``): 88 runs of 15 s are NOT run; their wall time with 2
+  workers and the replay time are extrapolated from the measured per-run costs (see the function).
+
+``profile_simulate`` is a cProfile of one ``simulate()`` run, reported per physics step; and
+``pybullet_call_costs`` times each PyBullet call of the loop in isolation on the settled vehicle.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import cProfile
+import io
+import json
+import math
+import multiprocessing
+import os
+import platform
+import pstats
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable
+
+__all__ = [
+    "BenchError",
+    "BenchSizes",
+    "FULL",
+    "QUICK",
+    "Figure",
+    "BenchResult",
+    "step_costs",
+    "realtime_run",
+    "estimator_costs",
+    "campaign_throughput",
+    "replay_rate",
+    "extrapolate_paper",
+    "profile_simulate",
+    "pybullet_call_costs",
+    "run_bench",
+    "format_table",
+    "format_profile",
+    "cli_bench",
+]
+
+TARGET_LOOP_RATIO = 1.6          # full loop ≤ 1.6 × the bare step
+TARGET_RTF = 5.0                 # real-time factor ≥ 5 on one core
+TARGET_PAPER_WALL_S = 240.0      # paper campaign ≤ 4 min wall with 2 workers ...
+TARGET_EFFICIENCY = 0.85         # ... at a parallel efficiency ≥ 85 %
+TARGET_PAPER_REPLAY_S = 15.0     # replay of the whole paper campaign ≤ 15 s
+TARGET_WORKER_RSS_MB = 400.0     # ≤ 400 MB peak memory per worker
+
+_PAPER_CAMPAIGN = Path(__file__).resolve().parent.parent / "campaigns" / "paper.toml"
+_PAPER_FALLBACK = {"runs": 88, "duration_s": 15.0, "settle_s": 2.0}    # campaigns/paper.toml as written
+
+
+_RUN_FN = "testbed.bench:simulate_for_bench"
+
+
+class BenchError(RuntimeError):
+    """A measurement that could not be taken (a run failed, a campaign run failed)."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Sizes
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BenchSizes:
+    """How much of each measurement to take. ``FULL`` for the figures, ``QUICK`` for the smoke test.
+
+    Durations in simulated seconds; ``*_steps`` in physics steps. The vehicle is ``loading`` at
+    ``speed_kmh`` (60 km/h: the full-load double lane change stays upright for its 15 s at 60 km/h,
+    and rolls over at 80, which would shorten the run).
+    """
+
+    loading: str = "full"
+    speed_kmh: float = 60.0
+    dt_s: float = 0.001
+    step_settle_s: float = 1.0           # settling of the A/B vehicle before its saved state
+    step_block_steps: int = 300          # steps per A or B block
+    step_repeats: int = 7                # A B C triples
+    loop_duration_s: float = 3.0         # each C run: recorded ...
+    loop_settle_s: float = 1.0           # ... and settling
+    realtime_duration_s: float = 15.0    # the real-time-factor run (a paper run: 15 s + 2 s settling)
+    realtime_settle_s: float = 2.0
+    estimator_repeats: int = 5
+    campaign_loadings: tuple[str, ...] = ("full", "upward")
+    campaign_duration_s: float = 5.0
+    campaign_settle_s: float = 2.0
+    profile_duration_s: float = 2.0
+    profile_settle_s: float = 0.5
+    replay_repeats: int = 3
+    call_repeats: int = 2000             # per PyBullet call in pybullet_call_costs
+
+    def __post_init__(self) -> None:
+        from .params import LOADINGS
+
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("loading",):
+                if v not in LOADINGS:
+                    raise ValueError(f"loading must be one of {', '.join(LOADINGS)}, got {v!r}")
+            elif f.name == "campaign_loadings":
+                if isinstance(v, str) or not v or any(x not in LOADINGS for x in v):
+                    raise ValueError(f"campaign_loadings must be a non-empty list of loadings, got {v!r}")
+                object.__setattr__(self, f.name, tuple(v))
+            elif f.type in ("int",):
+                if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                    raise ValueError(f"{f.name} must be a positive integer, got {v!r}")
+            elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{f.name} must be a positive number, got {v!r}")
+
+
+FULL = BenchSizes()
+QUICK = BenchSizes(step_settle_s=0.05, step_block_steps=20, step_repeats=2, loop_duration_s=0.05,
+                   loop_settle_s=0.05, realtime_duration_s=0.2, realtime_settle_s=0.1, estimator_repeats=1,
+                   campaign_loadings=("full",), campaign_duration_s=0.1, campaign_settle_s=0.05,
+                   profile_duration_s=0.05, profile_settle_s=0.05, replay_repeats=1,
+                   call_repeats=20)
+
+
+# --------------------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Figure:
+    """One measured (or extrapolated) figure. ``sense``: ``"max"`` (met if value ≤ target), ``"min"``
+    (met if value ≥ target) or ``None`` (no target)."""
+
+    key: str
+    label: str
+    value: float
+    unit: str
+    target: float | None = None
+    sense: str | None = None
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.sense not in (None, "max", "min"):
+            raise ValueError(f"sense must be 'max', 'min' or None, got {self.sense!r}")
+        if (self.target is None) != (self.sense is None):
+            raise ValueError(f"figure {self.key!r}: target and sense go together")
+
+    @property
+    def met(self) -> bool | None:
+        if self.target is None or not math.isfinite(self.value):
+            return None
+        return self.value <= self.target if self.sense == "max" else self.value >= self.target
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "met": self.met}
+
+
+@dataclass
+class BenchResult:
+    """``figures`` in table order; ``details``: every raw measurement the figures came from;
+    ``profile``: ``profile_simulate`` rows; ``machine``: where and when."""
+
+    figures: list[Figure]
+    details: dict[str, Any]
+    profile: list[dict[str, Any]]
+    machine: dict[str, Any]
+    quick: bool = False
+
+    def figure(self, key: str) -> Figure:
+        for f in self.figures:
+            if f.key == key:
+                return f
+        raise KeyError(f"no figure {key!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": "llt-testbed-bench/1", "quick": self.quick, "machine": self.machine,
+                "figures": [f.to_dict() for f in self.figures], "details": self.details,
+                "profile": self.profile}
+
+
+def _median(xs) -> float:
+    return float(statistics.median(xs))
+
+
+class _Clock:
+    """CPU time of this thread and wall time, started together."""
+
+    def __init__(self) -> None:
+        self.cpu0, self.wall0 = time.thread_time(), time.perf_counter()
+
+    def stop(self) -> tuple[float, float]:
+        return time.thread_time() - self.cpu0, time.perf_counter() - self.wall0
+
+
+# --------------------------------------------------------------------------------------------------
+# Step costs: bare stepSimulation vs Simulator.step vs simulate(), interleaved
+# --------------------------------------------------------------------------------------------------
+def _settled_simulator(sizes: BenchSizes):
+    """A ``Simulator`` driven straight at ``speed_kmh`` for ``step_settle_s`` by the run's speed
+    controller (100 Hz, as ``testbed.run``); returns (sim, held drive torque)."""
+    from .driver import SpeedController
+    from .params import default_vehicle
+    from .sim import Simulator
+
+    veh = default_vehicle(sizes.loading)
+    v0 = sizes.speed_kmh / 3.6
+    sim = Simulator(veh, sizes.dt_s, initial_speed_mps=v0)
+    ctrl = SpeedController(v0, veh)
+    every = max(1, int(round(0.01 / sizes.dt_s)))
+    torque = 0.0
+    for k in range(int(round(sizes.step_settle_s / sizes.dt_s))):
+        if k % every == 0:
+            torque = ctrl.torque_nm(sim.state().speed_mps, every * sizes.dt_s)
+        sim.step(0.0, torque)
+    return sim, torque
+
+
+def _n_contacts(sim) -> int:
+    import pybullet as p
+
+    return len(p.getContactPoints(bodyA=sim.body, bodyB=sim.ground, physicsClientId=sim.client))
+
+
+def _loop_config(sizes: BenchSizes):
+    from .config import RunConfig
+
+    return RunConfig("dlc", sizes.loading, sizes.speed_kmh, duration_s=sizes.loop_duration_s,
+                     dt_s=sizes.dt_s, settle_s=sizes.loop_settle_s)
+
+
+def _physics_steps(result) -> int:
+    """Physics steps a ``simulate()`` run took (settling + recorded; fewer after a rollover)."""
+    cfg = result.config
+    return cfg.n_settle_steps + (len(result.timeseries) - 1) * cfg.output_stride
+
+
+def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
+    """Per-step cost (s) of bare ``stepSimulation`` (A), ``Simulator.step`` (B) and a whole
+    ``simulate()`` run (C), interleaved A B C … ``step_repeats`` times (module docstring).
+
+    Returns medians (``bare_cpu_s``, ``step_cpu_s``, ``loop_cpu_s`` and their ``*_wall_s``), the ratios,
+    the raw lists, and the contact counts seen after the A and B blocks (the bare step must see the
+    same contacts as the full one).
+    """
+    import pybullet as p
+
+    from .run import simulate
+
+    sim, torque = _settled_simulator(sizes)
+    try:
+        c = sim.client
+        saved = p.saveState(physicsClientId=c)
+        contacts0 = _n_contacts(sim)
+        n = sizes.step_block_steps
+        raw: dict[str, list[float]] = {k: [] for k in ("bare_cpu", "bare_wall", "step_cpu", "step_wall",
+                                                      "loop_cpu", "loop_wall")}
+        contacts = {"saved": contacts0, "after_bare": [], "after_step": []}
+        loop_cfg = _loop_config(sizes)
+        loop_steps = None
+        for _ in range(sizes.step_repeats):
+            # A: bare physics from the saved state
+            p.restoreState(saved, physicsClientId=c)
+            clk = _Clock()
+            for _k in range(n):
+                p.stepSimulation(physicsClientId=c)
+            cpu, wall = clk.stop()
+            raw["bare_cpu"].append(cpu / n)
+            raw["bare_wall"].append(wall / n)
+            contacts["after_bare"].append(_n_contacts(sim))
+            # B: the simulator's step from the same state, commands held
+            p.restoreState(saved, physicsClientId=c)
+            clk = _Clock()
+            for _k in range(n):
+                sim.step(0.0, torque)
+            cpu, wall = clk.stop()
+            raw["step_cpu"].append(cpu / n)
+            raw["step_wall"].append(wall / n)
+            contacts["after_step"].append(_n_contacts(sim))
+            # C: a whole run
+            clk = _Clock()
+            result = simulate(loop_cfg)
+            cpu, wall = clk.stop()
+            loop_steps = _physics_steps(result)
+            raw["loop_cpu"].append(cpu / loop_steps)
+            raw["loop_wall"].append(wall / loop_steps)
+        p.removeState(saved, physicsClientId=c)
+    finally:
+        sim.close()
+    med = {f"{k}_s": _median(v) for k, v in raw.items()}
+    return {
+        **med,
+        "step_ratio": med["step_cpu_s"] / med["bare_cpu_s"],
+        "loop_ratio": med["loop_cpu_s"] / med["bare_cpu_s"],
+        "step_ratio_wall": med["step_wall_s"] / med["bare_wall_s"],
+        "loop_ratio_wall": med["loop_wall_s"] / med["bare_wall_s"],
+        "block_steps": n, "repeats": sizes.step_repeats, "loop_run_steps": loop_steps,
+        "loop_run": {"manoeuvre": loop_cfg.manoeuvre, "loading": loop_cfg.loading,
+                     "speed_kmh": loop_cfg.speed_kmh, "duration_s": loop_cfg.duration_s,
+                     "settle_s": loop_cfg.settle_s},
+        "contacts": contacts, "raw": raw,
+    }
+
+
+# --------------------------------------------------------------------------------------------------
+# Real-time factor, MCAP share, peak memory: one paper-length campaign task in a worker of its own
+# --------------------------------------------------------------------------------------------------
+_WORKER_TIMES: dict[str, float] = {}
+"""Times that ``simulate_for_bench`` and ``write_log_for_bench`` record in the worker process that
+runs them (read back by ``_realtime_worker`` in that same process)."""
+
+
+def _unique_columns(result):
+    """``result`` with each repeated column name of ``timeseries`` / ``samples`` kept once (the last,
+    i.e. the sensor field over the truth field of the same name); a no-op when none repeats. Returns
+    (result, names that repeated). Works around a ``testbed.run`` whose truth and sensor columns share
+    names, which ``write_run_log`` rightly refuses, so that the campaign and log costs can be measured."""
+    dup = sorted({c for df in (result.timeseries, result.samples) for c in df.columns[df.columns.duplicated()]})
+    if dup:
+        result.timeseries = result.timeseries.loc[:, ~result.timeseries.columns.duplicated(keep="last")]
+        result.samples = result.samples.loc[:, ~result.samples.columns.duplicated(keep="last")]
+    return result, dup
+
+
+def simulate_for_bench(config):
+    """``testbed.run.simulate`` as the bench's ``run_fn``: the same run, timed (``_WORKER_TIMES``), with
+    repeated column names kept once (``_unique_columns``; listed in ``summary["bench_repeated_columns"]``)."""
+    from .run import simulate
+
+    c0, w0 = time.process_time(), time.perf_counter()
+    result = simulate(config)
+    _WORKER_TIMES.update(sim_cpu_s=time.process_time() - c0, sim_wall_s=time.perf_counter() - w0,
+                         physics_steps=_physics_steps(result), dt_s=config.dt_s)
+    result, dup = _unique_columns(result)
+    if dup:
+        result.summary = {**result.summary, "bench_repeated_columns": dup}
+    return result
+
+
+def write_log_for_bench(result, vehicle, stream) -> None:
+    """``testbed.mcap_log.write_run_log`` as the bench's ``log_fn``, timed (``_WORKER_TIMES``)."""
+    from .mcap_log import write_run_log
+
+    c0, w0 = time.process_time(), time.perf_counter()
+    write_run_log(result, vehicle, stream)
+    _WORKER_TIMES.update(log_cpu_s=time.process_time() - c0, log_wall_s=time.perf_counter() - w0)
+
+
+def _realtime_worker(task: dict) -> dict[str, Any]:
+    """Worker task: ``testbed.campaign.execute_run(task)`` timed as a whole, with the simulate and log
+    times of ``_WORKER_TIMES``, and this process's peak RSS."""
+    from .campaign import execute_run
+
+    _WORKER_TIMES.clear()
+    rss_idle = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    c0, w0 = time.process_time(), time.perf_counter()
+    doc = execute_run(task)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    summary = doc.get("summary") or {}
+    return {**_WORKER_TIMES, "run_cpu_s": cpu, "run_wall_s": wall, "status": doc.get("status"),
+            "error": doc.get("error"), "run_id": doc.get("run_id"),
+            "rolled_over": bool(doc.get("rolled_over", False)),
+            "rollover_time_s": summary.get("rollover_time_s"),
+            "repeated_columns": summary.get("bench_repeated_columns", []),
+            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+            "idle_rss_bytes": rss_idle}
+
+
+def _spawn_pool(workers: int) -> cf.ProcessPoolExecutor:
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def realtime_run(sizes: BenchSizes, out_dir: str | os.PathLike) -> dict[str, Any]:
+    """One campaign task of a paper-length run (a double lane change of ``realtime_duration_s`` at
+    ``dt_s`` after ``realtime_settle_s`` of settling) exactly as a campaign worker does it
+    (``testbed.campaign.execute_run``: simulate, metrics, MCAP log, CSV, JSON into ``out_dir``), in a
+    fresh spawned worker process of its own (one process, one core).
+
+    Returns the worker's report plus ``rtf_wall`` / ``rtf_cpu`` (simulated time over simulate's wall /
+    CPU time), ``log_share`` (log CPU time over the whole task's), ``log_path``, ``log_bytes``,
+    ``samples`` (the run's estimator samples, read back from its log) and its ``config``."""
+    from .config import RunConfig
+    from .mcap_log import read_run_log
+
+    cfg = RunConfig("dlc", sizes.loading, sizes.speed_kmh, duration_s=sizes.realtime_duration_s,
+                    dt_s=sizes.dt_s, settle_s=sizes.realtime_settle_s)
+    task = {"config": cfg.to_dict(), "out_dir": str(Path(out_dir).resolve()), "run_fn": _RUN_FN,
+            "log_fn": "testbed.bench:write_log_for_bench", "campaign": {"name": "bench-realtime"}}
+    with _spawn_pool(1) as pool:
+        rep = pool.submit(_realtime_worker, task).result()
+    if rep["status"] != "ok":
+        raise BenchError(f"the real-time run {rep['run_id']} failed: {rep['error']}")
+    rep["simulated_s"] = rep["physics_steps"] * rep["dt_s"]
+    rep["rtf_wall"] = rep["simulated_s"] / rep["sim_wall_s"]
+    rep["rtf_cpu"] = rep["simulated_s"] / rep["sim_cpu_s"]
+    rep["log_share"] = rep["log_cpu_s"] / rep["run_cpu_s"]
+    rep["log_share_wall"] = rep["log_wall_s"] / rep["run_wall_s"]
+    rep["loop_s_per_step"] = rep["sim_wall_s"] / rep["physics_steps"]
+    log_path = Path(out_dir) / "runs" / f"{cfg.run_id}.mcap"
+    rep["log_path"] = str(log_path)
+    rep["log_bytes"] = log_path.stat().st_size
+    rep["samples"] = read_run_log(log_path).samples
+    rep["estimator_rate_hz"] = cfg.estimator_rate_hz
+    rep["config"] = cfg.to_dict()
+    return rep
+
+
+# --------------------------------------------------------------------------------------------------
+# Estimators
+# --------------------------------------------------------------------------------------------------
+def estimator_costs(samples, *, estimator_rate_hz: float = 10.0, repeats: int = 5,
+                    names=None) -> dict[str, dict[str, float]]:
+    """CPU seconds per sample of each estimator (default: every built-in) over ``samples`` (a
+    ``RunResult.samples`` table), built as ``testbed.run`` builds it; median of ``repeats`` passes."""
+    from estimators.base import registry, resolve_estimator
+    from estimators.nominal import NominalParams
+
+    if len(samples) == 0:
+        raise BenchError("estimator_costs needs at least one sample")
+    # RunResult.samples may repeat a column name (truth and sensor fields sharing a name): keep one
+    samples = samples.loc[:, ~samples.columns.duplicated()]
+    records = samples.to_dict("records")
+    out: dict[str, dict[str, float]] = {}
+    for name in (sorted(registry()) if names is None else list(names)):
+        cls = resolve_estimator(name)
+        est = cls(NominalParams(), dt_s=1.0 / estimator_rate_hz)
+        per = []
+        for _ in range(repeats):
+            est.reset()
+            clk = _Clock()
+            for rec in records:
+                est.step(rec)
+            cpu, _wall = clk.stop()
+            per.append(cpu / len(records))
+        out[name] = {"cpu_s_per_sample": _median(per), "samples": len(records), "repeats": repeats}
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Campaign throughput, report, replay
+# --------------------------------------------------------------------------------------------------
+def _campaign_text(sizes: BenchSizes) -> str:
+    from .config import DEFAULT_ESTIMATORS
+
+    loadings = ", ".join(f'"{x}"' for x in sizes.campaign_loadings)
+    ests = ", ".join(f'"{e}"' for e in DEFAULT_ESTIMATORS)
+    return (
+        "[campaign]\n"
+        'name = "bench"\n'
+        'description = "llt-testbed bench: throughput of a small campaign"\n'
+        "[grid]\n"
+        'manoeuvres = ["spiral", "dlc"]\n'
+        f"loadings = [{loadings}]\n"
+        f"speeds_kmh = [{sizes.speed_kmh!r}]\n"
+        'sensors = ["ideal"]\n'
+        "[run]\n"
+        f"duration_s = {sizes.campaign_duration_s!r}\n"
+        f"settle_s = {sizes.campaign_settle_s!r}\n"
+        f"dt_s = {sizes.dt_s!r}\n"
+        f"estimators = [{ests}]\n")
+
+
+def _run_walls(out_dir: Path) -> list[float]:
+    walls = []
+    for path in sorted((out_dir / "runs").glob("*.json")):
+        doc = json.loads(path.read_text())
+        if doc.get("status") == "ok" and "wall_time_s" in doc:
+            walls.append(float(doc["wall_time_s"]))
+    return walls
+
+
+def campaign_throughput(sizes: BenchSizes, work_dir: str | os.PathLike) -> dict[str, Any]:
+    """Run the small campaign (``_campaign_text``) with 1 and with 2 local workers into
+    ``work_dir/w1`` and ``work_dir/w2`` (no report), then the report alone on ``w2`` (every run done,
+    so only metrics and report are made). Returns walls, runs per minute, the efficiency, each run's
+    in-worker wall time (``execute_run``), the report time and ``RUSAGE_CHILDREN`` max RSS."""
+    from .campaign import parse_campaign, run_campaign
+
+    campaign = parse_campaign(_campaign_text(sizes), "<bench>")
+    n = len(campaign.runs)
+    out: dict[str, Any] = {"runs": n, "run_ids": list(campaign.run_ids),
+                           "duration_s": sizes.campaign_duration_s, "settle_s": sizes.campaign_settle_s}
+    for w in (1, 2):
+        d = Path(work_dir) / f"w{w}"
+        t0 = time.perf_counter()
+        outcome = run_campaign(campaign, d, workers=w, run_fn=_RUN_FN, progress=False, report=False)
+        wall = time.perf_counter() - t0
+        if not outcome.ok:
+            rid, err = outcome.failed[0]
+            raise BenchError(f"campaign run {rid} failed with {w} worker(s): {err}")
+        walls = _run_walls(d)
+        out[f"w{w}"] = {"wall_s": wall, "runs_per_min": 60.0 * n / wall, "run_wall_s": walls,
+                        "dir": str(d)}
+    out["efficiency"] = out["w1"]["wall_s"] / (2.0 * out["w2"]["wall_s"])
+    t0 = time.perf_counter()
+    rep = run_campaign(campaign, Path(work_dir) / "w2", workers=1, run_fn=_RUN_FN, progress=False, report=True)
+    out["report_s"] = time.perf_counter() - t0
+    if rep.report_path is None:
+        raise BenchError("the campaign report was not written")
+    out["children_max_rss_bytes"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    return out
+
+
+def replay_rate(path: str | os.PathLike, repeats: int = 1) -> dict[str, Any]:
+    """Replay every log under ``path`` (a campaign folder or one ``.mcap``) with its own estimators
+    (``testbed.replay.replay``), ``repeats`` times; the median wall and CPU time."""
+    from .replay import log_paths, replay
+
+    n = len(log_paths(path))
+    walls, cpus, rows = [], [], 0
+    for _ in range(repeats):
+        clk = _Clock()
+        rows = len(replay(path))
+        cpu, wall = clk.stop()
+        walls.append(wall)
+        cpus.append(cpu)
+    wall = _median(walls)
+    return {"logs": n, "wall_s": wall, "cpu_s": _median(cpus), "runs_per_s": n / wall, "metric_rows": int(rows),
+            "repeats": repeats, "walls_s": walls}
+
+
+def _paper_shape() -> dict[str, Any]:
+    """Runs, recorded and settling seconds of ``campaigns/paper.toml`` (or the values it was written
+    with, if the file is not beside this package)."""
+    try:
+        from .campaign import load_campaign
+
+        camp = load_campaign(_PAPER_CAMPAIGN, check_estimators=False)
+    except Exception:  # an installed package without the campaigns folder: the file's values
+        return {**_PAPER_FALLBACK, "source": "built-in (campaigns/paper.toml not found)"}
+    return {"runs": len(camp.runs), "duration_s": max(c.duration_s for c in camp.runs),
+            "settle_s": max(c.settle_s for c in camp.runs), "source": str(_PAPER_CAMPAIGN)}
+
+
+def extrapolate_paper(camp: dict[str, Any], realtime: dict[str, Any], replay_long: dict[str, Any],
+                      paper: dict[str, Any]) -> dict[str, Any]:
+    """The paper campaign's wall time with 2 workers, and its replay time: EXTRAPOLATED, not run.
+
+    - Per paper run: the measured campaign task of the real-time run (``realtime["run_wall_s"]``:
+      ``execute_run`` of a paper-length double lane change, in a worker) plus the small campaign's
+      per-run cost outside ``execute_run`` (its 1-worker wall / runs minus its tasks' mean
+      ``wall_time_s``: process spawn, imports, pool, bookkeeping). If the real-time run is not paper
+      length (``--quick``), its task time is scaled by the physics time (settle + duration), which
+      errs on the slow side. Every run is taken at full length (a rollover ends a run early).
+    - 2 workers: ``runs × per-run / (2 × efficiency) + report``, the efficiency being the small
+      campaign's (whose fixed costs weigh more than the paper's: on the slow side), the report timed
+      on the small campaign (the paper's draws the same figures, from more rows).
+    - Replay: ``runs ×`` the measured replay time of the real-time run's log, scaled by recorded
+      duration if that run is not paper length.
+    """
+    n = camp["runs"]
+    w1 = camp["w1"]
+    exec_mean = statistics.fmean(w1["run_wall_s"]) if w1["run_wall_s"] else w1["wall_s"] / n
+    fixed = max(w1["wall_s"] / n - exec_mean, 0.0)
+    rc = realtime["config"]
+    physics_scale = (paper["settle_s"] + paper["duration_s"]) / (rc["settle_s"] + rc["duration_s"])
+    duration_scale = paper["duration_s"] / rc["duration_s"]
+    per_run = fixed + realtime["run_wall_s"] * physics_scale
+    eff = camp["efficiency"]
+    replay_run_s = replay_long["wall_s"] / replay_long["logs"] * duration_scale
+    return {"per_run_outside_task_s": fixed, "small_task_mean_s": exec_mean,
+            "paper_task_s": realtime["run_wall_s"] * physics_scale, "physics_scale": physics_scale,
+            "paper_run_s": per_run, "efficiency": eff, "report_s": camp["report_s"],
+            "paper_wall_2w_s": paper["runs"] * per_run / (2.0 * eff) + camp["report_s"],
+            "paper_wall_1w_s": paper["runs"] * per_run + camp["report_s"],
+            "paper_replay_run_s": replay_run_s, "paper_replay_s": paper["runs"] * replay_run_s,
+            "paper": paper}
+
+
+# --------------------------------------------------------------------------------------------------
+# Profile
+# --------------------------------------------------------------------------------------------------
+def profile_simulate(sizes: BenchSizes = FULL, top: int = 20) -> dict[str, Any]:
+    """cProfile of one ``simulate()`` (double lane change, ``profile_duration_s``): the ``top``
+    functions by own time, each with calls and own / cumulative microseconds per physics step (with
+    cProfile's overhead, which inflates Python code more than the C calls). Also the unprofiled
+    wall time of the same run for scale."""
+    from .config import RunConfig
+    from .run import simulate
+
+    cfg = RunConfig("dlc", sizes.loading, sizes.speed_kmh, duration_s=sizes.profile_duration_s,
+                    dt_s=sizes.dt_s, settle_s=sizes.profile_settle_s)
+    clk = _Clock()
+    plain = simulate(cfg)
+    cpu_plain, _ = clk.stop()
+    steps = _physics_steps(plain)
+    prof = cProfile.Profile()
+    prof.enable()
+    simulate(cfg)
+    prof.disable()
+    st = pstats.Stats(prof)
+    total = st.total_tt
+    rows = []
+    for (filename, line, func), (cc, nc, tt, ct, _callers) in st.stats.items():
+        rows.append({"function": _func_name(filename, line, func), "calls_per_step": nc / steps,
+                     "own_us_per_step": 1e6 * tt / steps, "cum_us_per_step": 1e6 * ct / steps,
+                     "own_share": tt / total if total > 0 else 0.0})
+    rows.sort(key=lambda r: -r["own_us_per_step"])
+    return {"steps": steps, "profiled_s": total, "unprofiled_cpu_s": cpu_plain,
+            "unprofiled_us_per_step": 1e6 * cpu_plain / steps, "top": rows[:top]}
+
+
+def _func_name(filename: str, line: int, func: str) -> str:
+    if filename == "~":
+        return func                     # a built-in: "<built-in method pybullet.stepSimulation>"
+    parts = Path(filename).parts
+    for anchor in ("testbed", "estimators"):
+        if anchor in parts:
+            i = len(parts) - 1 - parts[::-1].index(anchor)
+            return f"{'/'.join(parts[i:])}:{line}({func})"
+    return f"{Path(filename).name}:{line}({func})"
+
+
+def pybullet_call_costs(sizes: BenchSizes = FULL) -> dict[str, float]:
+    """CPU microseconds per call of each PyBullet call the loop makes (``Simulator.step`` and
+    ``state``), timed in isolation on the settled vehicle, ``call_repeats`` calls each."""
+    import pybullet as p
+
+    sim, _ = _settled_simulator(sizes)
+    try:
+        c, b = sim.client, sim.body
+        links = list(getattr(sim, "_query_links", []))
+        joints = list(getattr(sim, "_query_joints", []))
+        torque_joints = list(getattr(sim, "_torque_joints", joints))
+        wheel = links[0] if links else 0
+        zeros = [0.0] * len(torque_joints)
+        calls: dict[str, Callable[[], Any]] = {
+            f"getLinkStates({len(links)} links, velocity, FK)": lambda: p.getLinkStates(
+                b, links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c),
+            f"getLinkStates({len(links)} links, FK only)": lambda: p.getLinkStates(
+                b, links, computeForwardKinematics=1, physicsClientId=c),
+            "getLinkState(1 link, velocity, FK)": lambda: p.getLinkState(
+                b, wheel, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c),
+            f"getJointStates({len(joints)} joints)": lambda: p.getJointStates(b, joints, physicsClientId=c),
+            "getContactPoints(vehicle, ground)": lambda: p.getContactPoints(
+                bodyA=b, bodyB=sim.ground, physicsClientId=c),
+            "applyExternalForce (one)": lambda: p.applyExternalForce(
+                b, wheel, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), p.WORLD_FRAME, physicsClientId=c),
+            "applyExternalTorque (one)": lambda: p.applyExternalTorque(
+                b, wheel, (0.0, 0.0, 0.0), p.WORLD_FRAME, physicsClientId=c),
+            f"setJointMotorControlArray(TORQUE, {len(torque_joints)} joints)": lambda: p.setJointMotorControlArray(
+                b, torque_joints, p.TORQUE_CONTROL, forces=zeros, physicsClientId=c),
+            "getBasePositionAndOrientation": lambda: p.getBasePositionAndOrientation(b, physicsClientId=c),
+            "getBaseVelocity": lambda: p.getBaseVelocity(b, physicsClientId=c),
+            "Simulator.state() (whole snapshot)": sim.state,
+        }
+        out = {}
+        for name, fn in calls.items():
+            n = sizes.call_repeats if "state()" not in name else max(1, sizes.call_repeats // 10)
+            fn()
+            clk = _Clock()
+            for _ in range(n):
+                fn()
+            cpu, _ = clk.stop()
+            out[name] = 1e6 * cpu / n
+        out["contacts"] = _n_contacts(sim)
+    finally:
+        sim.close()
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The whole benchmark
+# --------------------------------------------------------------------------------------------------
+def _machine() -> dict[str, Any]:
+    info: dict[str, Any] = {"python": sys.version.split()[0], "platform": platform.platform(),
+                            "processor": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
+    try:
+        from importlib import metadata
+
+        info["pybullet"] = metadata.version("pybullet")
+        info["numpy"] = metadata.version("numpy")
+    except Exception:
+        pass
+    try:
+        info["loadavg_start"] = list(os.getloadavg())
+    except OSError:
+        pass
+    return info
+
+
+def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = None,
+              log: Callable[[str], None] | None = None) -> BenchResult:
+    """Every measurement (module docstring) with ``sizes``; campaign outputs go to ``work_dir`` (default:
+    a temporary folder, removed afterwards). ``log`` receives one line per stage."""
+    say = log or (lambda s: None)
+    machine = _machine()
+    details: dict[str, Any] = {"sizes": asdict(sizes)}
+    t_start = time.perf_counter()
+
+    stages: dict[str, float] = {}
+
+    def stage(name: str, what: str, fn, *a, **kw):
+        say(what)
+        t0 = time.perf_counter()
+        out = fn(*a, **kw)
+        stages[name] = time.perf_counter() - t0
+        return out
+
+    with tempfile.TemporaryDirectory(prefix="llt-bench-") as tmp:
+        wd = Path(work_dir) if work_dir is not None else Path(tmp)
+        sc = stage("step_costs", "step costs: bare stepSimulation / Simulator.step / simulate(), interleaved ...",
+                   step_costs, sizes)
+        rt = stage("realtime", "real-time factor: a paper-length campaign task in a worker of its own ...",
+                   realtime_run, sizes, wd / "realtime")
+        samples = rt.pop("samples")
+        ec = stage("estimators", "estimators ...", estimator_costs, samples,
+                   estimator_rate_hz=rt["estimator_rate_hz"], repeats=sizes.estimator_repeats)
+        camp = stage("campaign", "campaign with 1 and 2 workers, then its report ...", campaign_throughput,
+                     sizes, wd / "campaign")
+        rp = stage("replay", "replay of the campaign's logs, and of the real-time run's ...", replay_rate,
+                   camp["w1"]["dir"], sizes.replay_repeats)
+        rp_long = replay_rate(rt["log_path"], sizes.replay_repeats)
+    paper = _paper_shape()
+    ex = extrapolate_paper(camp, rt, rp_long, paper)
+    prof = stage("profile", "profile of simulate() and PyBullet call costs ...", profile_simulate, sizes)
+    calls = pybullet_call_costs(sizes)
+    try:
+        machine["loadavg_end"] = list(os.getloadavg())
+    except OSError:
+        pass
+    warnings = []
+    if rt["repeated_columns"]:
+        warnings.append(f"simulate() returned repeated column names {rt['repeated_columns']} in its timeseries and "
+                        f"samples; write_run_log refuses them, so the bench kept the last of each "
+                        f"(testbed.bench.simulate_for_bench)")
+    if rt["rolled_over"]:
+        warnings.append(f"the real-time run rolled over at {rt['rollover_time_s']} s: shorter than a paper run")
+    if len(set([sc["contacts"]["saved"], *sc["contacts"]["after_bare"], *sc["contacts"]["after_step"]])) > 1:
+        warnings.append(f"contact counts differ between the bare and the full blocks: {sc['contacts']}")
+    details.update({"step_costs": sc, "realtime": rt, "estimators": ec, "campaign": camp, "replay": rp,
+                    "replay_paper_length_log": rp_long, "paper_extrapolation": ex,
+                    "profile_scale": {k: v for k, v in prof.items() if k != "top"}, "pybullet_call_us": calls,
+                    "stages_s": stages, "bench_wall_s": time.perf_counter() - t_start, "warnings": warnings})
+
+    rss_worker = max(rt["peak_rss_bytes"], camp["children_max_rss_bytes"]) / 2**20
+    rt_run = f"{rt['config']['manoeuvre']} {rt['config']['loading']} {rt['config']['speed_kmh']:g} km/h, " \
+             f"{rt['config']['duration_s']:g} s + {rt['config']['settle_s']:g} s settling"
+    rolled = f"; rolled over at {rt['rollover_time_s']:.2f} s" if rt["rolled_over"] else ""
+    figs = [
+        Figure("bare_step_us", "bare stepSimulation, per step", 1e6 * sc["bare_cpu_s"], "us",
+               note=f"CPU time; {sc['contacts']['saved']} contacts"),
+        Figure("sim_step_us", "Simulator.step, per step", 1e6 * sc["step_cpu_s"], "us", note="CPU time"),
+        Figure("loop_step_us", "simulate() (full loop), per step", 1e6 * sc["loop_cpu_s"], "us",
+               note=f"CPU time; {sc['loop_run_steps']}-step runs"),
+        Figure("step_ratio", "Simulator.step / bare step", sc["step_ratio"], "x"),
+        Figure("loop_ratio", "full loop / bare step", sc["loop_ratio"], "x", TARGET_LOOP_RATIO, "max",
+               note=f"wall-time ratio {sc['loop_ratio_wall']:.2f}"),
+        Figure("rtf_wall", "real-time factor (wall, one worker)", rt["rtf_wall"], "x", TARGET_RTF, "min",
+               note=rt_run + rolled),
+        Figure("rtf_cpu", "real-time factor (CPU time)", rt["rtf_cpu"], "x", note="same run"),
+        Figure("mcap_share", "share of a run writing its MCAP log", 100.0 * rt["log_share"], "%",
+               note=f"of the campaign task's CPU time; {rt['log_cpu_s']:.2f} s, {rt['log_bytes'] / 2**20:.1f} MiB"),
+    ]
+    for name, e in ec.items():
+        figs.append(Figure(f"estimator_us_per_sample.{name}", f"estimator {name}, per sample",
+                           1e6 * e["cpu_s_per_sample"], "us", note=f"CPU time; {e['samples']} samples"))
+    figs += [
+        Figure("campaign_runs_per_min_1w", "campaign throughput, 1 worker", camp["w1"]["runs_per_min"], "runs/min",
+               note=f"{camp['runs']} runs of {camp['duration_s']:g} s"),
+        Figure("campaign_runs_per_min_2w", "campaign throughput, 2 workers", camp["w2"]["runs_per_min"], "runs/min"),
+        Figure("parallel_efficiency", "parallel efficiency, 2 workers", 100.0 * camp["efficiency"], "%",
+               100.0 * TARGET_EFFICIENCY, "min", note="T1 / (2 T2)"),
+        Figure("report_s", "campaign report (metrics + figures)", camp["report_s"], "s",
+               note=f"{camp['runs']} runs"),
+        Figure("paper_campaign_wall_s", "paper campaign, 2 workers (EXTRAPOLATED)", ex["paper_wall_2w_s"], "s",
+               TARGET_PAPER_WALL_S, "max",
+               note=f"{paper['runs']} x {ex['paper_run_s']:.1f} s per run / (2 x {ex['efficiency']:.2f}) "
+                    f"+ {ex['report_s']:.1f} s report"),
+        Figure("replay_runs_per_s", "replay throughput", rp["runs_per_s"], "runs/s",
+               note=f"{rp['logs']} logs of {camp['duration_s']:g} s"),
+        Figure("replay_paper_run_s", "replay of one paper-length log", ex["paper_replay_run_s"], "s",
+               note=f"{rt['config']['duration_s']:g} s log" + ("" if rt['config']['duration_s'] == paper['duration_s']
+                                                               else f", scaled to {paper['duration_s']:g} s")),
+        Figure("paper_replay_s", "replay of the paper campaign (EXTRAPOLATED)", ex["paper_replay_s"], "s",
+               TARGET_PAPER_REPLAY_S, "max", note=f"{paper['runs']} x the paper-length log"),
+        Figure("worker_peak_rss_mb", "peak memory of a worker", rss_worker, "MiB", TARGET_WORKER_RSS_MB, "max",
+               note="max RSS: the real-time worker and the campaign's"),
+    ]
+    bad = [f.key for f in figs if not (math.isfinite(f.value) and f.value > 0)]
+    if bad:
+        raise BenchError(f"figures not finite and positive: {', '.join(bad)}")
+    return BenchResult(figures=figs, details=details, profile=prof["top"], machine=machine,
+                       quick=sizes != FULL)
+
+
+# --------------------------------------------------------------------------------------------------
+# Output
+# --------------------------------------------------------------------------------------------------
+def _fmt(v: float) -> str:
+    a = abs(v)
+    if a >= 1000:
+        return f"{v:,.0f}"
+    if a >= 100:
+        return f"{v:.0f}"
+    if a >= 10:
+        return f"{v:.1f}"
+    return f"{v:.2f}"
+
+
+def format_table(result: BenchResult) -> str:
+    """The figures as a fixed-width table: figure, value, target, met?, note."""
+    head = ("figure", "value", "target", "met?", "note")
+    rows = []
+    for f in result.figures:
+        target = "" if f.target is None else f"{'<=' if f.sense == 'max' else '>='} {_fmt(f.target)} {f.unit}"
+        met = {None: "", True: "yes", False: "NO"}[f.met]
+        rows.append((f.label, f"{_fmt(f.value)} {f.unit}", target, met, f.note))
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(4)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(head[:4], widths)) + "  " + head[4]]
+    lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 4)
+    for r in rows:
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4])
+    m = result.machine
+    load = ""
+    if "loadavg_start" in m:
+        load = f"; load average {m['loadavg_start'][0]:.2f} at start"
+        if "loadavg_end" in m:
+            load += f", {m['loadavg_end'][0]:.2f} at end"
+    lines.append("")
+    lines.append(f"{m.get('cpu_count')} CPUs, Python {m.get('python')}, pybullet {m.get('pybullet', '?')}{load}"
+                 + ("; QUICK sizes: figures are not representative" if result.quick else ""))
+    lines.append("CPU time = time.thread_time of the measuring process; EXTRAPOLATED = computed from measured "
+                 "per-run costs (testbed.bench.extrapolate_paper), not run.")
+    return "\n".join(lines)
+
+
+def format_profile(result: BenchResult, top: int = 15) -> str:
+    """The profile rows (µs per physics step, with cProfile's overhead) and the PyBullet call costs."""
+    scale = result.details.get("profile_scale", {})
+    lines = [f"profile of simulate() (cProfile), per physics step; unprofiled: "
+             f"{scale.get('unprofiled_us_per_step', float('nan')):.0f} us CPU per step",
+             f"{'own us':>8} {'cum us':>8} {'calls':>6}  function"]
+    for r in result.profile[:top]:
+        lines.append(f"{r['own_us_per_step']:8.1f} {r['cum_us_per_step']:8.1f} {r['calls_per_step']:6.2f}  {r['function']}")
+    calls = result.details.get("pybullet_call_us", {})
+    if calls:
+        lines.append("")
+        lines.append(f"PyBullet calls timed in isolation (CPU us per call; {calls.get('contacts', '?')} contacts)")
+        for name, us in calls.items():
+            if name != "contacts":
+                lines.append(f"{us:8.1f}  {name}")
+    return "\n".join(lines)
+
+
+def cli_bench(args) -> int:
+    """``llt-testbed bench [--json FILE] [--quick]``: the table on stdout (and the profile), JSON with the
+    same figures if ``--json``; progress on stderr. Exit status 0 when measured, targets met or not."""
+    sizes = QUICK if getattr(args, "quick", False) else FULL
+    json_path = getattr(args, "json", None)
+    if json_path:
+        parent = Path(json_path).resolve().parent
+        if not parent.is_dir():
+            raise BenchError(f"--json {json_path!r}: folder {str(parent)!r} does not exist")
+    result = run_bench(sizes, log=lambda s: print(f"bench: {s}", file=sys.stderr, flush=True))
+    print(format_table(result))
+    print()
+    print(format_profile(result))
+    if json_path:
+        Path(json_path).write_text(json.dumps(result.to_dict(), indent=2, default=_json_default) + "\n",
+                                   encoding="utf-8")
+    return 0
+
+
+def _json_default(o: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(o, (set, tuple)):
+        return list(o)
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
