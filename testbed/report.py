@@ -121,7 +121,10 @@ def _check(metrics: pd.DataFrame) -> pd.DataFrame:
     df = metrics.copy()
     df["value"] = df["value"].astype(float)
     df["speed_kmh"] = df["speed_kmh"].astype(float)
+    df["seed"] = df["seed"].astype(int)
     df["rolled_over"] = df["rolled_over"].astype(str).str.lower().isin(["true", "1", "1.0"])
+    for c in ("run_id", "manoeuvre", "loading", "sensors", "estimator", "signal", "metric"):
+        df[c] = df[c].astype(str)
     return df
 
 
@@ -140,7 +143,9 @@ def paper_view(metrics: pd.DataFrame, *, sensors: str | None = None) -> pd.DataF
     df = df[df["sensors"] == sensors]
     keys = ["manoeuvre", "loading", "speed_kmh", "estimator", "signal", "metric"]
     if df.empty:
-        return pd.DataFrame(columns=keys + ["value", "rolled_over", "n_seeds"])
+        return pd.DataFrame({**{k: pd.Series(dtype=float if k == "speed_kmh" else object) for k in keys},
+                             "value": pd.Series(dtype=float), "rolled_over": pd.Series(dtype=bool),
+                             "n_seeds": pd.Series(dtype=int)})
     g = df.groupby(keys, sort=False)
     return g.agg(value=("value", "mean"), rolled_over=("rolled_over", "any"),
                  n_seeds=("seed", "nunique")).reset_index()

@@ -174,3 +174,11 @@ def test_write_report_files(tmp_path):
 def test_report_rejects_non_tidy_table(tmp_path):
     with pytest.raises(ValueError, match="lacks column 'metric'"):
         write_report(synthetic().drop(columns="metric"), tmp_path)
+
+
+def test_report_of_a_campaign_where_every_run_failed(tmp_path):
+    empty = pd.DataFrame(columns=list(METRIC_COLUMNS))
+    path = write_report(empty, tmp_path, failed={"dlc-full-080": "ValueError: bad samples"})
+    text = path.read_text()
+    assert "0 completed runs" in text and "dlc-full-080" in text and "ValueError: bad samples" in text
+    assert text.count("**Verdict: inconclusive**") == 6
