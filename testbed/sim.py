@@ -33,7 +33,9 @@ Per step, in this order (``step``):
 5. drive torque, equal on the four drive wheels (open and inter-axle differentials), and rolling
    resistance on every wheel, as spin-joint torques; their reactions on the axle housings are routed
    where the hardware sends them: the drive reaction to the tractor frame (torque rods, engine mount),
-   the rolling-resistance moment to the road (so a walking-beam bogie is not wound up by either);
+   the rolling-resistance moment to the road (so a walking-beam bogie is not wound up by either); and
+   −(r_e − r_loaded) F_x on each wheel, so that F_x, applied at the contact point r_loaded below the
+   hub, turns the wheel on the rolling radius r_e of the slip kinematics (energy-consistent);
 6. suspension roll spring/damper on each roll joint, fifth-wheel roll coupling with lash
    (``testbed.suspension``), sent with the spin torques in one ``TORQUE_CONTROL`` call;
 7. steering: the two steer joints position-controlled to the Ackermann angles of the driver's
@@ -670,6 +672,11 @@ class Simulator:
             d = self._drive_slots
             tau_drive = open_differential_torques_nm(drive, len(d))
             tau_spin[d] += tau_drive
+            # F_x acts at the contact point, r_loaded below the hub, but the slip kinematics use the rolling
+            # radius r_e: add −(r_e − r_loaded) F_x so that the wheel feels F_x on the lever r_e and the
+            # tyre neither makes nor loses energy (T ω = F_x v at zero slip); else the drive would be
+            # r_e / r_loaded = 7 % too effective
+            tau_spin -= (self._r_e - pos[:, 2]) * fx
             # rows: the axle housings (+ their wheels' spin torques), then the tractor (− the drive torques)
             tq = (self._reaction_map * np.concatenate([tau_spin, tau_drive])) @ np.column_stack([yx, yy, yz])[self._reaction_cols]
             for link, t3 in zip(self._reaction_links, tq.tolist()):
