@@ -104,7 +104,9 @@ class BenchSizes:
     speed_kmh: float = 60.0
     dt_s: float = 0.001
     step_settle_s: float = 1.0           # settling of the A/B vehicle before its saved state
-    step_block_steps: int = 300          # steps per A or B block
+    step_block_steps: int = 300          # steps per A or B block (≥ 30: p.restoreState puts the saved
+                                         # contacts back into manifolds that may still hold the last
+                                         # block's points, unless these have moved out of reach)
     step_repeats: int = 7                # A B C triples
     loop_duration_s: float = 3.0         # each C run: recorded ...
     loop_settle_s: float = 1.0           # ... and settling
@@ -139,7 +141,7 @@ class BenchSizes:
 
 
 FULL = BenchSizes()
-QUICK = BenchSizes(step_settle_s=0.05, step_block_steps=20, step_repeats=2, loop_duration_s=0.05,
+QUICK = BenchSizes(step_settle_s=0.05, step_block_steps=50, step_repeats=2, loop_duration_s=0.05,
                    loop_settle_s=0.05, realtime_duration_s=0.2, realtime_settle_s=0.1, estimator_repeats=1,
                    campaign_loadings=("full",), campaign_duration_s=0.1, campaign_settle_s=0.05,
                    profile_duration_s=0.05, profile_settle_s=0.05, replay_repeats=1,
@@ -277,12 +279,13 @@ def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
         n = sizes.step_block_steps
         raw: dict[str, list[float]] = {k: [] for k in ("bare_cpu", "bare_wall", "step_cpu", "step_wall",
                                                       "loop_cpu", "loop_wall")}
-        contacts = {"saved": contacts0, "after_bare": [], "after_step": []}
+        contacts = {"saved": contacts0, "after_restore": [], "after_bare": [], "after_step": []}
         loop_cfg = _loop_config(sizes)
         loop_steps = None
         for _ in range(sizes.step_repeats):
             # A: bare physics from the saved state
             p.restoreState(saved, physicsClientId=c)
+            contacts["after_restore"].append(_n_contacts(sim))
             clk = _Clock()
             for _k in range(n):
                 p.stepSimulation(physicsClientId=c)
@@ -292,6 +295,7 @@ def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
             contacts["after_bare"].append(_n_contacts(sim))
             # B: the simulator's step from the same state, commands held
             p.restoreState(saved, physicsClientId=c)
+            contacts["after_restore"].append(_n_contacts(sim))
             clk = _Clock()
             for _k in range(n):
                 sim.step(0.0, torque)
@@ -748,7 +752,8 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
                         f"(testbed.bench.simulate_for_bench)")
     if rt["rolled_over"]:
         warnings.append(f"the real-time run rolled over at {rt['rollover_time_s']} s: shorter than a paper run")
-    if len(set([sc["contacts"]["saved"], *sc["contacts"]["after_bare"], *sc["contacts"]["after_step"]])) > 1:
+    if len({sc["contacts"]["saved"], *sc["contacts"]["after_restore"], *sc["contacts"]["after_bare"],
+            *sc["contacts"]["after_step"]}) > 1:
         warnings.append(f"contact counts differ between the bare and the full blocks: {sc['contacts']}")
     details.update({"step_costs": sc, "realtime": rt, "estimators": ec, "campaign": camp, "replay": rp,
                     "replay_paper_length_log": rp_long, "paper_extrapolation": ex,

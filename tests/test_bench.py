@@ -1,0 +1,122 @@
+"""Smoke test of the benchmark machinery (``testbed.bench``) at its QUICK sizes.
+
+No assertion here is about time: the machine is shared, so a speed can never be a pass/fail criterion
+of a test. What is asserted: every figure is present, finite and positive, the table and the JSON
+carry the same figures, ``met`` follows the target's sense, the extrapolation is the arithmetic its
+docstring states, and bad input fails in one line naming the problem.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+
+import pytest
+
+from estimators.base import registry
+from testbed.bench import QUICK, BenchSizes, Figure, extrapolate_paper
+from testbed.cli import main
+
+FIGURE_KEYS = (
+    "bare_step_us", "sim_step_us", "loop_step_us", "step_ratio", "loop_ratio", "rtf_wall", "rtf_cpu",
+    "mcap_share", "campaign_runs_per_min_1w", "campaign_runs_per_min_2w", "parallel_efficiency", "report_s",
+    "paper_campaign_wall_s", "replay_runs_per_s", "replay_paper_run_s", "paper_replay_s", "worker_peak_rss_mb",
+)
+
+
+@pytest.fixture(scope="module")
+def quick_bench(tmp_path_factory):
+    """One ``llt-testbed bench --quick --json FILE`` through the CLI: (status, stdout, JSON)."""
+    path = tmp_path_factory.mktemp("bench") / "bench.json"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = main(["--debug", "bench", "--quick", "--json", str(path)])
+    return status, out.getvalue(), json.loads(path.read_text(encoding="utf-8"))
+
+
+def test_every_figure_present_finite_positive(quick_bench):
+    status, _, doc = quick_bench
+    assert status == 0
+    assert doc["quick"] is True
+    figs = {f["key"]: f for f in doc["figures"]}
+    expected = set(FIGURE_KEYS) | {f"estimator_us_per_sample.{n}" for n in registry()}
+    assert expected <= set(figs), sorted(expected - set(figs))
+    for key, f in figs.items():
+        assert isinstance(f["value"], (int, float)) and math.isfinite(f["value"]) and f["value"] > 0, (key, f["value"])
+
+
+def test_met_follows_the_target(quick_bench):
+    _, _, doc = quick_bench
+    with_target = [f for f in doc["figures"] if f["target"] is not None]
+    assert {f["key"] for f in with_target} == {"loop_ratio", "rtf_wall", "parallel_efficiency",
+                                               "paper_campaign_wall_s", "paper_replay_s", "worker_peak_rss_mb"}
+    for f in with_target:
+        want = f["value"] <= f["target"] if f["sense"] == "max" else f["value"] >= f["target"]
+        assert f["met"] is want, f
+
+
+def test_table_lists_every_figure(quick_bench):
+    _, text, doc = quick_bench
+    header = text.splitlines()[0].split()
+    assert header[:5] == ["figure", "value", "target", "met?", "note"]
+    for f in doc["figures"]:
+        assert f["label"] in text, f["label"]
+    assert "EXTRAPOLATED" in text and "profile of simulate()" in text
+
+
+def test_details_behind_the_figures(quick_bench):
+    _, _, doc = quick_bench
+    d = doc["details"]
+    sc = d["step_costs"]
+    # interleaved: one of each per repeat, and the bare step saw the model's contacts
+    assert len(sc["raw"]["bare_cpu"]) == len(sc["raw"]["step_cpu"]) == len(sc["raw"]["loop_cpu"]) == QUICK.step_repeats
+    assert sc["contacts"]["saved"] > 0
+    assert d["campaign"]["runs"] == 2 * len(QUICK.campaign_loadings)
+    assert d["replay"]["logs"] == d["campaign"]["runs"]
+    assert d["paper_extrapolation"]["paper"]["runs"] == 88      # campaigns/paper.toml: 2 x 11 x 4
+    assert doc["profile"] and all(r["own_us_per_step"] >= 0 for r in doc["profile"])
+    assert all(v > 0 for v in d["pybullet_call_us"].values())
+
+
+def test_extrapolation_arithmetic():
+    # 2 small runs took 10 s on 1 worker, 4 s of it inside each task: 1 s per run outside the task;
+    # a paper-length task took 20 s; efficiency 0.5; report 3 s.
+    camp = {"runs": 2, "w1": {"wall_s": 10.0, "run_wall_s": [4.0, 4.0]}, "efficiency": 0.5, "report_s": 3.0}
+    paper = {"runs": 88, "duration_s": 15.0, "settle_s": 2.0}
+    rt = {"run_wall_s": 20.0, "config": {"duration_s": 15.0, "settle_s": 2.0}}
+    ex = extrapolate_paper(camp, rt, {"wall_s": 0.5, "logs": 1}, paper)
+    assert ex["paper_run_s"] == pytest.approx(21.0)
+    assert ex["paper_wall_2w_s"] == pytest.approx(88 * 21.0 / (2 * 0.5) + 3.0)
+    assert ex["paper_replay_s"] == pytest.approx(88 * 0.5)
+    # a shorter real-time run (8.5 s of physics instead of 17) is scaled up by the physics time
+    rt_half = {"run_wall_s": 10.0, "config": {"duration_s": 6.5, "settle_s": 2.0}}
+    ex = extrapolate_paper(camp, rt_half, {"wall_s": 0.5, "logs": 1}, paper)
+    assert ex["paper_run_s"] == pytest.approx(1.0 + 10.0 * 17.0 / 8.5)
+    assert ex["paper_replay_s"] == pytest.approx(88 * 0.5 * 15.0 / 6.5)
+
+
+def test_figure_met_and_validation():
+    assert Figure("a", "a", 1.5, "x", 1.6, "max").met is True
+    assert Figure("a", "a", 1.7, "x", 1.6, "max").met is False
+    assert Figure("a", "a", 5.0, "x", 5.0, "min").met is True
+    assert Figure("a", "a", 1.0, "x").met is None
+    with pytest.raises(ValueError, match="sense"):
+        Figure("a", "a", 1.0, "x", 1.0, "below")
+    with pytest.raises(ValueError, match="target and sense"):
+        Figure("a", "a", 1.0, "x", 1.0)
+
+
+@pytest.mark.parametrize("kw, field", [({"step_repeats": 0}, "step_repeats"), ({"dt_s": -1.0}, "dt_s"),
+                                       ({"loading": "heavy"}, "loading"), ({"campaign_loadings": ()}, "campaign_loadings")])
+def test_bad_sizes_name_the_field(kw, field):
+    with pytest.raises(ValueError, match=field):
+        BenchSizes(**kw)
+
+
+def test_cli_json_into_a_missing_folder_fails_in_one_line(tmp_path, capsys):
+    status = main(["bench", "--quick", "--json", str(tmp_path / "no" / "such" / "bench.json")])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1 and "--json" in err
