@@ -350,6 +350,16 @@ def findings(metrics: pd.DataFrame, *, estimator: str = PAPER_ESTIMATOR, sensors
 # --------------------------------------------------------------------------------------------------
 # Tables
 # --------------------------------------------------------------------------------------------------
+def _paper_order(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+    """Rows sorted by ``by`` with manoeuvres in the paper's order (spiral, then lane change)."""
+    if df.empty:
+        return df
+    rank = {m: i for i, m in enumerate(FIG_NUMBERS)}
+    key = df["manoeuvre"].map(lambda m: (rank.get(m, len(rank)), m))
+    return (df.assign(_m=key).sort_values(["_m" if c == "manoeuvre" else c for c in by], kind="stable")
+              .drop(columns="_m").reset_index(drop=True))
+
+
 def comparison_table(metrics: pd.DataFrame) -> pd.DataFrame:
     """Per sensors × manoeuvre × signal × estimator: runs, mean r.m.s. with a bootstrap 95 % interval,
     mean r.m.s. where |LLT| ≥ 0.5, mean peak error, mean bias, median lag."""
@@ -369,7 +379,7 @@ def comparison_table(metrics: pd.DataFrame) -> pd.DataFrame:
                      "peak_error_mean": float(fin["peak_error"].mean()) if fin["peak_error"].size else math.nan,
                      "bias_mean": float(fin["bias"].mean()) if fin["bias"].size else math.nan,
                      "lag_s_median": float(np.median(fin["lag_s"])) if fin["lag_s"].size else math.nan})
-    return pd.DataFrame(rows)
+    return _paper_order(pd.DataFrame(rows), ["sensors", "manoeuvre", "signal", "estimator"])
 
 
 def rollover_table(metrics: pd.DataFrame) -> pd.DataFrame:
@@ -381,7 +391,7 @@ def rollover_table(metrics: pd.DataFrame) -> pd.DataFrame:
         rolled = sorted(g.loc[g["rolled_over"], "run_id"])
         rows.append({"sensors": sens, "manoeuvre": man, "runs": int(len(g)), "rolled_over": len(rolled),
                      "rolled_over_runs": ", ".join(rolled)})
-    return pd.DataFrame(rows)
+    return _paper_order(pd.DataFrame(rows), ["sensors", "manoeuvre"])
 
 
 def alarm_table(metrics: pd.DataFrame, thresholds: Sequence[float] = ALARM_THRESHOLDS) -> pd.DataFrame:
@@ -500,7 +510,12 @@ def figure_timecourse(tc: pd.DataFrame, title: str, estimators: Sequence[str]):
                 sd = np.sqrt(np.clip(tc[var].to_numpy(float), 0, None))
                 ax.fill_between(t, y - 1.6449 * sd, y + 1.6449 * sd, color=c, alpha=0.15, lw=0)
         ax.set_ylabel(SIGNAL_TITLES[sig])
-        ax.set_ylim(-1.25, 1.25)
+        # |LLT| <= 1 for the truth; an estimate may overshoot (an unbounded model): show up to 3.
+        vals = [tc[c].to_numpy(float) for c in tc.columns if c == f"{sig}_true" or c in
+                {f"{e}.{sig}" for e in estimators}]
+        peak = max([float(np.nanmax(np.abs(v))) for v in vals if np.isfinite(v).any()] + [1.0])
+        lim = min(3.0, max(1.2, 1.05 * peak))
+        ax.set_ylim(-lim, lim)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower left", ncol=4)
     axes[-1].set_xlabel("time (s)")
