@@ -85,7 +85,7 @@ LIFT_LEVEL = 0.99
 
 TILT_LOADINGS_QUICK = ("full", "upward", "downward")
 STEADY_LOADINGS_QUICK = ("full",)
-STEADY_LOADINGS_FULL = ("full", "upward", "half")
+STEADY_LOADINGS_FULL = ("full", "upward")
 STEADY_FRACTIONS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 DLC_SPEED_KMH = 80.0
 DLC_PARAMS: Mapping[str, float] = {"length_scale": 3.0}
