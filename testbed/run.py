@@ -48,8 +48,8 @@ change the controllers. Must divide the physics rate."""
 
 _TRUTH_COLUMNS = (
     "time_s", "speed_mps", "llt_a_true", "llt_b_true", "ay_trailer_mps2", "ax_trailer_mps2",
-    "roll_trailer_rad", "roll_tractor_rad", "roll_rate_trailer_radps", "articulation_rad",
-    "yaw_rate_tractor_radps", "steer_rad", "drive_torque_nm", "x_m", "y_m", "path_error_m",
+    "roll_trailer_rad", "roll_tractor_rad", "roll_rate_trailer_true_radps", "articulation_rad",
+    "yaw_rate_tractor_true_radps", "steer_rad", "drive_torque_nm", "x_m", "y_m", "path_error_m",
 )
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     *_TRUTH_COLUMNS,
@@ -63,8 +63,10 @@ TIMESERIES_COLUMNS: tuple[str, ...] = (
 - ``time_s``; ``speed_mps`` forward speed of the tractor's c.g.; ``llt_a_true``/``llt_b_true`` truth
   LLT (conventions.md: > 0 in a left turn); ``ay_``/``ax_trailer_mps2`` the trailer c.g. acceleration
   in its heading frame (ISO; over the last physics step); ``roll_trailer_rad``/``roll_tractor_rad``
-  sprung roll w.r.t. the road; ``roll_rate_trailer_radps`` trailer body-x rate; ``articulation_rad``
-  ψ_tractor − ψ_trailer; ``yaw_rate_tractor_radps``; ``steer_rad`` the driver's (bicycle) steer
+  sprung roll w.r.t. the road; ``roll_rate_trailer_true_radps`` the trailer's body-x rate and
+  ``yaw_rate_tractor_true_radps`` the tractor's body-z rate, exact (the sensor fields of the same
+  physical signals, ``roll_rate_trailer_radps`` and ``yaw_rate_tractor_radps``, carry the sensor
+  profile's errors); ``articulation_rad`` ψ_tractor − ψ_trailer; ``steer_rad`` the driver's (bicycle) steer
   angle and ``drive_torque_nm`` the total drive torque held over the next control period; ``x_m``,
   ``y_m`` the front-axle centre in the world; ``path_error_m`` its lateral offset from the path (+ left);
 - ``fz_<wheel>_n`` normal force, ``fx_``/``fy_<wheel>_n`` tyre forces in the wheel heading frame;
@@ -169,8 +171,9 @@ def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact
                 t = k * dt
                 sample = sensors.sample(sensor_input(state, prev_out))
                 prev_out = state
-                s_front = follower.last_s_m
-                lab = path.phase_at(s_front) if math.isfinite(s_front) else path.phases[0][1]
+                # the recorded run starts at s = 0 by definition (the front axle may be a few cm short)
+                s_front = max(follower.last_s_m, 0.0) if math.isfinite(follower.last_s_m) else 0.0
+                lab = path.phase_at(s_front)
                 if lab != phase:
                     events.append(Event(t, "phase", f"manoeuvre phase: {lab}"))
                     phase = lab

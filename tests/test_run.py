@@ -1,0 +1,130 @@
+"""simulate() and `llt-testbed simulate`: columns, sampling, determinism, estimators, events, CLI."""
+
+import functools
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from estimators.base import SAMPLE_FIELDS, EstimatorError
+from testbed import run as run_mod
+from testbed.cli import main
+from testbed.config import ConfigError, RunConfig
+from testbed.params import WHEEL_NAMES
+from testbed.run import POSE_FIELDS, TIMESERIES_COLUMNS, simulate
+from testbed.sim import DRAWN_LINKS
+from testbed.truth import TruthMonitor
+
+SHORT = dict(manoeuvre="dlc", loading="full", speed_kmh=60.0, duration_s=1.0, settle_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def realistic_pair():
+    cfg = RunConfig(**SHORT, sensors="realistic", seed=3, estimators=("static_ay",))
+    return simulate(cfg), simulate(cfg)
+
+
+def test_result_tables_have_the_documented_columns_and_sampling(realistic_pair):
+    r, _ = realistic_pair
+    ts = r.timeseries
+    assert list(ts.columns) == list(TIMESERIES_COLUMNS)
+    assert len(set(TIMESERIES_COLUMNS)) == len(TIMESERIES_COLUMNS)
+    for f in SAMPLE_FIELDS:
+        assert f in ts.columns
+    for w in WHEEL_NAMES:
+        assert f"fz_{w}_n" in ts.columns
+    # 100 Hz from t = 0 to t = duration inclusive, on the integer step grid
+    np.testing.assert_allclose(ts["time_s"], np.arange(101) * 0.01, atol=1e-12)
+    assert np.all(np.isfinite(ts.drop(columns=["path_error_m"]).to_numpy()))
+    assert list(r.poses.columns) == ["time_s", *(f"{lk}_{f}" for lk in DRAWN_LINKS for f in POSE_FIELDS)]
+    assert len(r.poses) == len(ts) and np.array_equal(r.poses["time_s"], ts["time_s"])
+    q = r.poses[[f"trailer_{c}" for c in ("qx", "qy", "qz", "qw")]].to_numpy()
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    # estimator samples: every 10th output sample (10 Hz), with the truth beside the sensor fields
+    assert list(r.samples.columns) == [*SAMPLE_FIELDS, "llt_a_true", "llt_b_true"]
+    np.testing.assert_allclose(r.samples["time_s"], np.arange(11) * 0.1, atol=1e-12)
+    np.testing.assert_array_equal(r.samples["llt_b_true"], ts["llt_b_true"].iloc[::10])
+    assert list(r.estimates) == ["static_ay"] and len(r.estimates["static_ay"]) == len(r.samples)
+    s = r.summary
+    for k in ("rolled_over", "rollover_time_s", "wheel_lift_time_s", "max_abs_llt_a_true", "max_abs_llt_b_true",
+              "rms", "config", "timing"):
+        assert k in s, k
+    assert s["config"] == r.config.to_dict() and s["rolled_over"] is False and s["rollover_time_s"] is None
+    assert set(s["rms"]["static_ay"]) == {"llt_a", "llt_b"}
+    assert s["timing"]["wall_time_s"] > 0
+    assert s["max_abs_llt_b_true"] == pytest.approx(np.abs(ts["llt_b_true"]).max())
+    assert [e.message for e in r.events if e.kind == "phase"][0] == "manoeuvre phase: lead-in"
+    json.loads(run_mod.summary_json(s))                    # JSON-ready
+
+
+def test_same_configuration_gives_identical_results(realistic_pair):
+    a, b = realistic_pair
+    pd.testing.assert_frame_equal(a.timeseries, b.timeseries, check_exact=True)
+    pd.testing.assert_frame_equal(a.poses, b.poses, check_exact=True)
+    pd.testing.assert_frame_equal(a.samples, b.samples, check_exact=True)
+    pd.testing.assert_frame_equal(a.estimates["static_ay"], b.estimates["static_ay"], check_exact=True)
+    strip = lambda s: {k: v for k, v in s.items() if k != "timing"}  # noqa: E731 - wall time differs
+    assert strip(a.summary) == strip(b.summary)
+    assert a.events == b.events
+
+
+def test_sensor_noise_does_not_touch_the_physics(realistic_pair):
+    noisy, _ = realistic_pair
+    ideal = simulate(RunConfig(**SHORT, sensors="ideal", estimators=()))
+    truth_cols = [c for c in TIMESERIES_COLUMNS if c not in SAMPLE_FIELDS]
+    pd.testing.assert_frame_equal(noisy.timeseries[truth_cols], ideal.timeseries[truth_cols], check_exact=True)
+    assert not np.array_equal(noisy.timeseries["ay_trailer_imu_mps2"], ideal.timeseries["ay_trailer_imu_mps2"])
+    # ideal sensors report the exact signals
+    ts = ideal.timeseries
+    np.testing.assert_array_equal(ts["roll_rate_trailer_radps"], ts["roll_rate_trailer_true_radps"])
+    np.testing.assert_array_equal(ts["v_ref_mps"], ts["speed_mps"])
+
+
+def test_a_rollover_ends_the_run_cleanly(monkeypatch):
+    # a monitor that calls 0.004 rad a rollover: the lane change reaches it within a second
+    monkeypatch.setattr(run_mod, "TruthMonitor", functools.partial(TruthMonitor, rollover_roll_rad=0.004))
+    r = simulate(RunConfig(**{**SHORT, "duration_s": 2.5}, manoeuvre_params={"start_s": 0.0}, estimators=()))
+    s = r.summary
+    assert s["rolled_over"] is True and s["rollover_unit"] in ("tractor", "trailer")
+    t_end = r.timeseries["time_s"].iloc[-1]
+    assert s["rollover_time_s"] == t_end < 2.5
+    assert abs(r.timeseries[f"roll_{s['rollover_unit']}_rad"].iloc[-1]) > 0.004
+    assert [e.kind for e in r.events][-1] == "rollover"
+    assert len(r.poses) == len(r.timeseries)
+
+
+def test_configurations_that_cannot_run_fail_before_simulating():
+    with pytest.raises(ConfigError, match="control"):
+        simulate(RunConfig(**SHORT, dt_s=0.004, output_rate_hz=50.0, estimator_rate_hz=10.0, estimators=()))
+    with pytest.raises(EstimatorError, match="unknown estimator"):
+        simulate(RunConfig(**SHORT, estimators=("no_such_estimator",)))
+    with pytest.raises(TypeError, match="RunConfig"):
+        simulate({"manoeuvre": "dlc"})
+
+
+def test_cli_simulate_writes_the_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    status = main(["simulate", "--manoeuvre", "spiral", "--loading", "empty", "--speed-kmh", "40",
+                   "--out", str(out), "--duration-s", "0.3", "--estimator", "static_ay", "--mcap"])
+    assert status == 0
+    ts = pd.read_csv(out / "timeseries.csv")
+    assert list(ts.columns) == list(TIMESERIES_COLUMNS) and len(ts) == 31
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["loading"] == "empty" and summary["config"]["estimators"] == ["static_ay"]
+    assert "wall_time_s" in summary["timing"]
+    assert (out / "run.mcap").stat().st_size > 0
+    assert "spiral-empty-040" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--manoeuvre", "slalom", "--loading", "full", "--speed-kmh", "60"], "manoeuvre"),
+    (["--manoeuvre", "dlc", "--loading", "heavy", "--speed-kmh", "60"], "loading"),
+    (["--manoeuvre", "dlc", "--loading", "full", "--speed-kmh", "0"], "speed_kmh"),
+    (["--manoeuvre", "dlc", "--loading", "full", "--speed-kmh", "60", "--estimator", "nope"], "nope"),
+])
+def test_cli_simulate_bad_arguments_give_one_line_and_a_nonzero_exit(tmp_path, capsys, argv, needle):
+    status = main(["simulate", *argv, "--out", str(tmp_path / "x"), "--duration-s", "0.1"])
+    err = capsys.readouterr().err.strip()
+    assert status != 0 and len(err.splitlines()) == 1 and needle in err
+    assert not (tmp_path / "x").exists()
