@@ -41,7 +41,6 @@ from typing import Mapping
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
-from scipy.linalg import expm
 
 from ._sample import check_time_step, read_field
 from .base import Estimate, Estimator, register
@@ -56,6 +55,7 @@ __all__ = [
     "process_jacobian",
     "discrete_process",
     "discrete_process_noise",
+    "expm_small",
     "llt_a_model",
     "llt_b_model",
     "llt_a_gradient",
@@ -156,6 +156,28 @@ def discrete_process(x, p: NominalParams, dt_s: float, substeps: int = 4) -> tup
     return xk, phi_m
 
 
+def expm_small(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small square matrix by scaling and squaring with an 18-term Taylor series.
+
+    Pure numpy products: ``scipy.linalg.expm`` on the 12×12 van Loan matrix runs ~14× slower when
+    OpenBLAS threads compete on a loaded machine (measured: 0.19 ms vs 0.014 ms), and this runs every
+    filter step. After scaling, ‖m/2^s‖₁ ≤ 0.5, so the truncation error is < 0.5^19/19! ≈ 2e-23
+    relative, below rounding; checked against scipy in the tests.
+    """
+    n = m.shape[0]
+    norm = float(np.max(np.sum(np.abs(m), axis=0)))
+    s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    a = m / (2.0 ** s)
+    term = np.eye(n)
+    out = np.eye(n)
+    for k in range(1, 19):
+        term = term @ a / k
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
 def discrete_process_noise(a_c: np.ndarray, qc: np.ndarray, dt_s: float) -> np.ndarray:
     """Van Loan: Q_k = ∫₀^Δt e^(Aτ) Q_c e^(Aᵀτ) dτ for ẋ = A x + w, E[w wᵀ] = Q_c δ(t) (6, 6), symmetric.
 
@@ -168,7 +190,7 @@ def discrete_process_noise(a_c: np.ndarray, qc: np.ndarray, dt_s: float) -> np.n
     m[:n, :n] = -a_c
     m[:n, n:] = qc
     m[n:, n:] = a_c.T
-    e = expm(m * dt_s)
+    e = expm_small(m * dt_s)
     phi = e[n:, n:].T
     q = phi @ e[:n, n:]
     return 0.5 * (q + q.T)
@@ -269,27 +291,34 @@ def measurement_jacobian(x, p: NominalParams) -> np.ndarray:
 class Kamnik2003Tuning:
     """Q, R and P0 of the trailer EKF, with the reasons for the numbers.
 
-    With the ``ideal`` sensor profile the sensors add no noise, so R budgets *model* error, and Q
-    budgets the unmodelled dynamics; both are tuned on the simulator (DLC, full load, 60 km/h) within
-    the physical ranges argued here.
+    With the ``ideal`` sensor profile the sensors add no noise, so R budgets *model* error and Q the
+    unmodelled dynamics. The numbers were argued physically and then checked against the residuals of
+    the nominal model evaluated at the simulator's *true* trailer state (five runs: DLC full load
+    40/60 km/h, DLC stretched ×2, DLC half load, spiral full load; sd of z − h(x_true) and of the eq. 17
+    residual), not fitted to an estimation metric. σ_discrete = √(q/Δt) at Δt = 0.1 s.
 
     Process noise (continuous white-noise spectral densities, entering φ̈, Ä_x and Ä_y):
 
-    - ``q_roll_rad2ps3`` = 0.02 (rad/s²)²/Hz: unmodelled roll moments (fifth-wheel coupling and lash, tyre
-      compliance, tractor roll) of order 10-20 % of the peak roll moment, i.e. ~0.1 rad/s² on φ̈ with a
-      correlation time of ~1 s.
+    - ``q_roll_rad2ps3`` = 0.02 (rad/s²)²/Hz, σ ≈ 0.45 rad/s² per sample: unmodelled roll moments
+      (fifth-wheel lash and coupling, tyre compliance, tractor roll); the eq. 17 residual on the
+      simulator has sd 0.17-0.62 rad/s². Larger q makes the filter follow the true roll more closely,
+      which *raises* the LLT_B error, because eq. 22 overstates the load transfer per radian of the
+      truth vehicle's roll (see the report of the on-simulator test).
     - ``q_ax_m2ps5`` = 0.5: the speed is held constant; A_x changes slowly (drag, grade, driver).
-    - ``q_ay_m2ps5`` = 30: a lane change at 60-80 km/h has Ä_y ≈ A_y ω² ≈ 3 m/s² × (2 rad/s)² ≈ 12 m/s⁴;
-      a random walk on Ȧ_y needs q ≈ (Ä_y)² × (a few tenths of a second) to follow it.
+    - ``q_ay_m2ps5`` = 10, σ ≈ 10 m/s⁴: a lane change at 60-80 km/h has Ä_y ≈ A_y ω² ≈ 3 × 2² ≈ 12 m/s⁴;
+      the simulator's trailer A_y has r.m.s. Ä_y of 3-10 m/s⁴ in lane changes.
 
-    Measurement noise (standard deviations of the model error of each row):
+    Measurement noise (standard deviations of the model error of each row; simulator residual sd):
 
-    - ``sd_roll_rate_radps`` = 0.005 (0.3 deg/s): the gyro sees the trailer body's roll rate, which
-      includes tyre roll and yaw-pitch cross-coupling the roll model ignores.
-    - ``sd_ax_mps2`` = 0.3, ``sd_ay_mps2`` = 0.3, ``sd_az_mps2`` = 0.3: the IMU is not at the roll axis (lever
-      arm × φ̈ ≈ 0.6 m × 0.3 rad/s² ≈ 0.2 m/s²), and pitch, bounce and articulation are not modelled.
-    - ``sd_llt_a`` = 0.15: the friction curve of Table 2 is a fit, not the tyre; estimators.md shows a
-      0.1 % slip error moves LLT_A by ~0.13 at 0.5 % slip. Eq. 21 also ignores the tractor's own roll.
+    - ``sd_roll_rate_radps`` = 0.005 (0.3 deg/s): the gyro sees the body roll rate the model's φ̇ means
+      (residual ~0); kept above zero so the filter can reconcile the gyro with an imperfect eq. 17.
+    - ``sd_ax_mps2`` = 0.1 (residual 0.01-0.10): pitch and grade are not modelled.
+    - ``sd_ay_mps2`` = 0.4 (residual 0.07-0.56): the IMU is not at the roll axis (lever arm × φ̈) and the
+      trailer's heading frame differs from the tractor's in articulation.
+    - ``sd_az_mps2`` = 0.3 (residual 0.02-0.42): bounce and pitch.
+    - ``sd_llt_a`` = 0.2 (residual 0.14-0.25, bias up to −0.17 on a spiral): Table 2's friction curve is
+      a fit, not the tyre (estimators.md: a 0.1 % slip error moves LLT_A by ~0.13 at 0.5 % slip), and
+      eq. 21 ties the drive axles to the trailer's roll, which the fifth-wheel lash decouples.
 
     Initial state x̂0 = 0 (straight, settled driving, the true initial state) with a large P0 (paper
     3.2.1): standard deviations ``sd0_*`` well above what straight driving can hold.
@@ -300,12 +329,12 @@ class Kamnik2003Tuning:
 
     q_roll_rad2ps3: float = 0.02
     q_ax_m2ps5: float = 0.5
-    q_ay_m2ps5: float = 30.0
+    q_ay_m2ps5: float = 10.0
     sd_roll_rate_radps: float = 0.005
-    sd_ax_mps2: float = 0.3
-    sd_ay_mps2: float = 0.3
+    sd_ax_mps2: float = 0.1
+    sd_ay_mps2: float = 0.4
     sd_az_mps2: float = 0.3
-    sd_llt_a: float = 0.15
+    sd_llt_a: float = 0.2
     sd0_roll_rad: float = 0.05
     sd0_roll_rate_radps: float = 0.05
     sd0_ax_mps2: float = 1.0
@@ -434,16 +463,23 @@ class Kamnik2003(Estimator):
     ``llt_a_valid``, ``llt_a_var`` = ``tuning.sd_llt_a``² when valid (the error variance the EKF assigns
     to it, not a propagated one); ``llt_b`` (eq. 22 at the posterior), ``llt_b_var`` = J P Jᵀ,
     ``llt_b_valid`` while √var ≤ ``tuning.max_llt_b_sd``.
+
+    ``clip_llt`` (default True): the reported LLT_B is eq. 22 clipped to [−1, 1]. LLT is bounded by ±1
+    by definition (conventions.md), and projecting onto an interval that contains the truth can only
+    shrink the error; eq. 22 is linear in φ and passes ±1 whenever a wheel lifts. The EKF state is not
+    touched, ``llt_b_var`` stays J P Jᵀ at the unclipped value, and ``ekf.llt_b()`` gives the raw value.
     """
 
     name = "kamnik2003"
     signals = ("llt_a", "llt_b")
 
     def __init__(self, params: NominalParams | None = None, dt_s: float = 0.1,
-                 tuning: Kamnik2003Tuning | None = None, validity: SlipValidity | None = None) -> None:
+                 tuning: Kamnik2003Tuning | None = None, validity: SlipValidity | None = None,
+                 clip_llt: bool = True) -> None:
         super().__init__(params, dt_s)
         self.tuning = tuning if tuning is not None else Kamnik2003Tuning()
         self.validity = validity if validity is not None else SlipValidity()
+        self.clip_llt = bool(clip_llt)
         self.reset()
 
     def reset(self) -> None:
@@ -466,6 +502,8 @@ class Kamnik2003(Estimator):
         self._t_prev = t
 
         llt_b, var_b = self.ekf.llt_b()
+        if self.clip_llt:
+            llt_b = min(1.0, max(-1.0, llt_b))
         return Estimate(
             llt_a=tractor.llt_a, llt_a_valid=tractor.valid,
             llt_a_var=self.tuning.sd_llt_a ** 2 if tractor.valid else math.nan,

@@ -114,15 +114,18 @@ class RollPlaneKF(Estimator):
 
     Sample fields: ``time_s`` (must advance by ``dt_s``), ``ay_trailer_imu_mps2``,
     ``roll_rate_trailer_radps``. A ``nan`` roll rate skips the update; a ``nan`` a_y holds the last one.
+    ``clip_llt`` (default True) clips the reported LLT_B to [−1, 1], as ``kamnik2003`` does (LLT is
+    bounded by definition); the variance is that of the unclipped value.
     """
 
     name = "roll_plane_kf"
     signals = ("llt_b",)
 
     def __init__(self, params: NominalParams | None = None, dt_s: float = 0.1,
-                 tuning: RollPlaneTuning | None = None) -> None:
+                 tuning: RollPlaneTuning | None = None, clip_llt: bool = True) -> None:
         super().__init__(params, dt_s)
         self.tuning = tuning if tuning is not None else RollPlaneTuning()
+        self.clip_llt = bool(clip_llt)
         self._phi, self._gamma, self._q = roll_plane_discrete(self.params, self.dt_s, self.tuning.q_roll_rad2ps3)
         self.reset()
 
@@ -154,5 +157,7 @@ class RollPlaneKF(Estimator):
         self._ay_prev, self._t_prev = ay, t
         llt, grad = roll_plane_llt(self.kf.x[:, 0], ay, self.params)
         var = float(grad @ self.kf.P @ grad)
+        if self.clip_llt:
+            llt = min(1.0, max(-1.0, llt))
         return Estimate(llt_b=llt, llt_b_var=var,
                         llt_b_valid=bool(math.isfinite(var) and math.sqrt(max(var, 0.0)) <= self.tuning.max_llt_b_sd))

@@ -13,6 +13,9 @@ h_r + z_r ≈ h_cg). So no separate roll model is added.
 Sign (conventions.md): a left turn gives a_y > 0 and LLT > 0. The same value is reported for LLT_A and
 LLT_B (the tractor has no lateral accelerometer in the sample).
 
+The reported value is clipped to [−1, 1] (``clip_llt``, default True), as every built-in does: LLT is
+bounded by definition (conventions.md).
+
 Optional low-pass: a first-order filter with time constant ``tau_s`` (default 0 = none), discretised
 exactly for the sample period (y += (1 − e^(−Δt/τ)) (u − y)), starting from the first sample's value.
 """
@@ -44,8 +47,10 @@ class StaticAy(Estimator):
     name = "static_ay"
     signals = ("llt_a", "llt_b")
 
-    def __init__(self, params: NominalParams | None = None, dt_s: float = 0.1, tau_s: float = 0.0) -> None:
+    def __init__(self, params: NominalParams | None = None, dt_s: float = 0.1, tau_s: float = 0.0,
+                 clip_llt: bool = True) -> None:
         super().__init__(params, dt_s)
+        self.clip_llt = bool(clip_llt)
         if isinstance(tau_s, bool) or not isinstance(tau_s, (int, float)) or not math.isfinite(tau_s) or tau_s < 0:
             raise ValueError(f"StaticAy: tau_s must be a finite number >= 0, got {tau_s!r}")
         self.tau_s = float(tau_s)
@@ -60,4 +65,5 @@ class StaticAy(Estimator):
         if not math.isfinite(u):
             return Estimate()
         self._y = u if self._y is None else self._y + self._alpha * (u - self._y)
-        return Estimate(llt_a=self._y, llt_b=self._y, llt_a_valid=True, llt_b_valid=True)
+        y = min(1.0, max(-1.0, self._y)) if self.clip_llt else self._y
+        return Estimate(llt_a=y, llt_b=y, llt_a_valid=True, llt_b_valid=True)

@@ -89,6 +89,19 @@ def test_a_right_turn_mirrors_a_left_turn(name):
 
 
 @pytest.mark.parametrize("name", BUILTIN)
+def test_llt_is_clipped_to_its_definition_range(name):
+    # 0.4 g is past the nominal trailer's linear range: eq. 22 (and 2 h a_y/(T g)) exceed 1 there.
+    x = steady_turn(+1.0, ay=0.4 * 9.81)
+    cls = resolve_estimator(name)
+    clipped, raw = cls(P), cls(P, clip_llt=False)
+    for k in range(150):
+        s = model_sample(0.1 * k, x, P)
+        e, r = clipped.step(s), raw.step(s)
+    assert r.llt_b > 1.0 and e.llt_b == 1.0
+    assert e.llt_b_var == r.llt_b_var or (math.isnan(e.llt_b_var) and math.isnan(r.llt_b_var))
+
+
+@pytest.mark.parametrize("name", BUILTIN)
 def test_run_estimator_equals_stepping_by_hand_and_reset_restarts(name):
     samples = lane_change_samples()
     est = resolve_estimator(name)(P, dt_s=0.1)

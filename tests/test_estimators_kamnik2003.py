@@ -9,7 +9,7 @@ from scipy.linalg import expm
 from scipy.stats import chi2
 
 from estimators.kamnik2003 import (Kamnik2003, Kamnik2003Tuning, TrailerEKF, discrete_process,
-                                   discrete_process_noise, llt_a_gradient, llt_a_model, llt_a_printed, llt_b_gradient,
+                                   discrete_process_noise, expm_small, llt_a_gradient, llt_a_model, llt_a_printed, llt_b_gradient,
                                    llt_b_model, llt_b_printed, measurement, measurement_jacobian, process_jacobian,
                                    process_rhs)
 from estimators.nominal import NominalParams
@@ -83,6 +83,14 @@ def test_van_loan_noise_of_a_random_walk_is_the_closed_form():
     a = np.array([[0.0, 1.0], [0.0, 0.0]])
     q = discrete_process_noise(a, np.diag([0.0, 7.0]), 0.1)
     np.testing.assert_allclose(q, 7.0 * np.array([[0.1 ** 3 / 3, 0.1 ** 2 / 2], [0.1 ** 2 / 2, 0.1]]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("scale", [0.01, 1.0, 30.0])
+def test_expm_small_matches_scipy(scale):
+    # Both are accurate to rounding; 1e-12 relative to the largest entry allows for the squarings.
+    m = np.random.default_rng(7).normal(size=(12, 12)) * scale / 12
+    ref = expm(m)
+    np.testing.assert_allclose(expm_small(m), ref, rtol=1e-11, atol=1e-12 * np.abs(ref).max())
 
 
 def test_nominal_roll_frequency_and_damping():
