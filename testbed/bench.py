@@ -331,9 +331,21 @@ def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------------
 # Real-time factor, MCAP share, peak memory: one paper-length campaign task in a worker of its own
 # --------------------------------------------------------------------------------------------------
-_WORKER_TIMES: dict[str, float] = {}
-"""Times that ``simulate_for_bench`` and ``write_log_for_bench`` record in the worker process that
-runs them (read back by ``_realtime_worker`` in that same process)."""
+def peak_rss_bytes() -> int:
+    """This process's own peak resident memory (bytes): ``VmHWM`` of ``/proc/self/status``.
+
+    Not ``getrusage(RUSAGE_SELF).ru_maxrss``: Linux carries the maximum over ``fork`` + ``exec``, so a
+    worker spawned by a 250 MB parent reports at least 250 MB however little it uses itself (and
+    ``RUSAGE_CHILDREN`` in the parent likewise). ``ru_maxrss`` is the fallback where ``/proc`` is absent."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    scale = 1 if sys.platform == "darwin" else 1024          # bytes on macOS, KiB on Linux
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
 
 
 def _unique_columns(result):
@@ -349,47 +361,52 @@ def _unique_columns(result):
 
 
 def simulate_for_bench(config):
-    """``testbed.run.simulate`` as the bench's ``run_fn``: the same run, timed (``_WORKER_TIMES``), with
-    repeated column names kept once (``_unique_columns``; listed in ``summary["bench_repeated_columns"]``)."""
+    """``testbed.run.simulate`` as the bench's ``run_fn``: the same run, with its CPU and wall time,
+    physics steps and the worker's peak memory in ``summary["bench"]`` (which the campaign writes into
+    the run's JSON), and repeated column names kept once (``_unique_columns``)."""
     from .run import simulate
 
     c0, w0 = time.process_time(), time.perf_counter()
     result = simulate(config)
-    _WORKER_TIMES.update(sim_cpu_s=time.process_time() - c0, sim_wall_s=time.perf_counter() - w0,
-                         physics_steps=_physics_steps(result), dt_s=config.dt_s)
+    bench = {"sim_cpu_s": time.process_time() - c0, "sim_wall_s": time.perf_counter() - w0,
+             "physics_steps": _physics_steps(result), "dt_s": config.dt_s}
     result, dup = _unique_columns(result)
-    if dup:
-        result.summary = {**result.summary, "bench_repeated_columns": dup}
+    bench["repeated_columns"] = dup
+    bench["peak_rss_bytes"] = peak_rss_bytes()
+    # execute_run copies the summary shallowly before writing the log: the log's times, added to
+    # this same dict by write_log_for_bench, still reach the run's JSON
+    result.summary = {**result.summary, "bench": bench}
     return result
 
 
 def write_log_for_bench(result, vehicle, stream) -> None:
-    """``testbed.mcap_log.write_run_log`` as the bench's ``log_fn``, timed (``_WORKER_TIMES``)."""
+    """``testbed.mcap_log.write_run_log`` as the bench's ``log_fn``; adds its CPU and wall time and the
+    worker's peak memory after it to ``summary["bench"]`` (``simulate_for_bench``)."""
     from .mcap_log import write_run_log
 
     c0, w0 = time.process_time(), time.perf_counter()
     write_run_log(result, vehicle, stream)
-    _WORKER_TIMES.update(log_cpu_s=time.process_time() - c0, log_wall_s=time.perf_counter() - w0)
+    bench = result.summary.get("bench")
+    if isinstance(bench, dict):
+        bench.update(log_cpu_s=time.process_time() - c0, log_wall_s=time.perf_counter() - w0,
+                     peak_rss_bytes=peak_rss_bytes())
 
 
 def _realtime_worker(task: dict) -> dict[str, Any]:
-    """Worker task: ``testbed.campaign.execute_run(task)`` timed as a whole, with the simulate and log
-    times of ``_WORKER_TIMES``, and this process's peak RSS."""
+    """Worker task: ``testbed.campaign.execute_run(task)`` timed as a whole (CPU and wall), with the
+    simulate and log figures of its ``summary["bench"]`` and this process's peak memory at the end."""
     from .campaign import execute_run
 
-    _WORKER_TIMES.clear()
-    rss_idle = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     c0, w0 = time.process_time(), time.perf_counter()
     doc = execute_run(task)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     summary = doc.get("summary") or {}
-    return {**_WORKER_TIMES, "run_cpu_s": cpu, "run_wall_s": wall, "status": doc.get("status"),
+    return {**summary.get("bench", {}), "run_cpu_s": cpu, "run_wall_s": wall, "status": doc.get("status"),
             "error": doc.get("error"), "run_id": doc.get("run_id"),
             "rolled_over": bool(doc.get("rolled_over", False)),
             "rollover_time_s": summary.get("rollover_time_s"),
-            "repeated_columns": summary.get("bench_repeated_columns", []),
-            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
-            "idle_rss_bytes": rss_idle}
+            "peak_rss_bytes": peak_rss_bytes(),
+            "ru_maxrss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
 
 
 def _spawn_pool(workers: int) -> cf.ProcessPoolExecutor:
@@ -486,13 +503,9 @@ def _campaign_text(sizes: BenchSizes) -> str:
         f"estimators = [{ests}]\n")
 
 
-def _run_walls(out_dir: Path) -> list[float]:
-    walls = []
-    for path in sorted((out_dir / "runs").glob("*.json")):
-        doc = json.loads(path.read_text())
-        if doc.get("status") == "ok" and "wall_time_s" in doc:
-            walls.append(float(doc["wall_time_s"]))
-    return walls
+def _run_docs(out_dir: Path, run_ids) -> list[dict]:
+    """The run JSONs of a campaign folder, in ``run_ids`` order."""
+    return [json.loads((out_dir / "runs" / f"{rid}.json").read_text(encoding="utf-8")) for rid in run_ids]
 
 
 def campaign_throughput(sizes: BenchSizes, work_dir: str | os.PathLike) -> dict[str, Any]:
@@ -514,16 +527,22 @@ def campaign_throughput(sizes: BenchSizes, work_dir: str | os.PathLike) -> dict[
         if not outcome.ok:
             rid, err = outcome.failed[0]
             raise BenchError(f"campaign run {rid} failed with {w} worker(s): {err}")
-        walls = _run_walls(d)
-        out[f"w{w}"] = {"wall_s": wall, "runs_per_min": 60.0 * n / wall, "run_wall_s": walls,
-                        "dir": str(d)}
+        docs = _run_docs(d, campaign.run_ids)
+        benches = [(doc.get("summary") or {}).get("bench", {}) for doc in docs]
+        out[f"w{w}"] = {"wall_s": wall, "runs_per_min": 60.0 * n / wall,
+                        "run_wall_s": [float(doc["wall_time_s"]) for doc in docs],
+                        "sim_cpu_s": [b.get("sim_cpu_s") for b in benches],
+                        "peak_rss_bytes": [b.get("peak_rss_bytes") for b in benches], "dir": str(d)}
     out["efficiency"] = out["w1"]["wall_s"] / (2.0 * out["w2"]["wall_s"])
     t0 = time.perf_counter()
     rep = run_campaign(campaign, Path(work_dir) / "w2", workers=1, run_fn=_RUN_FN, progress=False, report=True)
     out["report_s"] = time.perf_counter() - t0
     if rep.report_path is None:
         raise BenchError("the campaign report was not written")
-    out["children_max_rss_bytes"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    peaks = [x for w in (1, 2) for x in out[f"w{w}"]["peak_rss_bytes"] if x]
+    out["worker_peak_rss_bytes"] = max(peaks) if peaks else None
+    # kept for comparison only: includes this process's own RSS at each fork (see peak_rss_bytes)
+    out["rusage_children_maxrss_bytes"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
     return out
 
 
@@ -573,6 +592,9 @@ def extrapolate_paper(camp: dict[str, Any], realtime: dict[str, Any], replay_lon
       on the small campaign (the paper's draws the same figures, from more rows).
     - Replay: ``runs ×`` the measured replay time of the real-time run's log, scaled by recorded
       duration if that run is not paper length.
+
+    ``paper_wall_2w_from_cpu_s`` is the same with the paper task's CPU time in place of its wall time
+    (on a machine shared with other work, wall time also counts the waits for a core).
     """
     n = camp["runs"]
     w1 = camp["w1"]
@@ -584,7 +606,12 @@ def extrapolate_paper(camp: dict[str, Any], realtime: dict[str, Any], replay_lon
     per_run = fixed + realtime["run_wall_s"] * physics_scale
     eff = camp["efficiency"]
     replay_run_s = replay_long["wall_s"] / replay_long["logs"] * duration_scale
-    return {"per_run_outside_task_s": fixed, "small_task_mean_s": exec_mean,
+    extra = {}
+    if "run_cpu_s" in realtime:   # the same with the task at its CPU time: what an unloaded machine gives
+        per_run_cpu = fixed + realtime["run_cpu_s"] * physics_scale
+        extra = {"paper_run_from_cpu_s": per_run_cpu,
+                 "paper_wall_2w_from_cpu_s": paper["runs"] * per_run_cpu / (2.0 * eff) + camp["report_s"]}
+    return {**extra, "per_run_outside_task_s": fixed, "small_task_mean_s": exec_mean,
             "paper_task_s": realtime["run_wall_s"] * physics_scale, "physics_scale": physics_scale,
             "paper_run_s": per_run, "efficiency": eff, "report_s": camp["report_s"],
             "paper_wall_2w_s": paper["runs"] * per_run / (2.0 * eff) + camp["report_s"],
@@ -760,7 +787,7 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
                     "profile_scale": {k: v for k, v in prof.items() if k != "top"}, "pybullet_call_us": calls,
                     "stages_s": stages, "bench_wall_s": time.perf_counter() - t_start, "warnings": warnings})
 
-    rss_worker = max(rt["peak_rss_bytes"], camp["children_max_rss_bytes"]) / 2**20
+    rss_worker = max(rt["peak_rss_bytes"], camp["worker_peak_rss_bytes"] or 0) / 2**20
     rt_run = f"{rt['config']['manoeuvre']} {rt['config']['loading']} {rt['config']['speed_kmh']:g} km/h, " \
              f"{rt['config']['duration_s']:g} s + {rt['config']['settle_s']:g} s settling"
     rolled = f"; rolled over at {rt['rollover_time_s']:.2f} s" if rt["rolled_over"] else ""
@@ -794,6 +821,8 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
                TARGET_PAPER_WALL_S, "max",
                note=f"{paper['runs']} x {ex['paper_run_s']:.1f} s per run / (2 x {ex['efficiency']:.2f}) "
                     f"+ {ex['report_s']:.1f} s report"),
+        Figure("paper_campaign_wall_from_cpu_s", "  the same, tasks at their CPU time (EXTRAPOLATED)",
+               ex["paper_wall_2w_from_cpu_s"], "s", note="as if no other work shared the cores"),
         Figure("replay_runs_per_s", "replay throughput", rp["runs_per_s"], "runs/s",
                note=f"{rp['logs']} logs of {camp['duration_s']:g} s"),
         Figure("replay_paper_run_s", "replay of one paper-length log", ex["paper_replay_run_s"], "s",
@@ -802,7 +831,7 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
         Figure("paper_replay_s", "replay of the paper campaign (EXTRAPOLATED)", ex["paper_replay_s"], "s",
                TARGET_PAPER_REPLAY_S, "max", note=f"{paper['runs']} x the paper-length log"),
         Figure("worker_peak_rss_mb", "peak memory of a worker", rss_worker, "MiB", TARGET_WORKER_RSS_MB, "max",
-               note="max RSS: the real-time worker and the campaign's"),
+               note="VmHWM of the real-time worker and of each campaign worker"),
     ]
     bad = [f.key for f in figs if not (math.isfinite(f.value) and f.value > 0)]
     if bad:

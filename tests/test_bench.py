@@ -22,7 +22,7 @@ from testbed.cli import main
 FIGURE_KEYS = (
     "bare_step_us", "sim_step_us", "loop_step_us", "step_ratio", "loop_ratio", "rtf_wall", "rtf_cpu",
     "mcap_share", "campaign_runs_per_min_1w", "campaign_runs_per_min_2w", "parallel_efficiency", "report_s",
-    "paper_campaign_wall_s", "replay_runs_per_s", "replay_paper_run_s", "paper_replay_s", "worker_peak_rss_mb",
+    "paper_campaign_wall_s", "paper_campaign_wall_from_cpu_s", "replay_runs_per_s", "replay_paper_run_s", "paper_replay_s", "worker_peak_rss_mb",
 )
 
 
