@@ -11,13 +11,13 @@ defaults, ranges and sources (``shared/docs/manoeuvres.md``):
 
 | name | parameter | default | range | source / note |
 | --- | --- | --- | --- | --- |
-| spiral | rate_g_per_s | 0.025 | (0, 1] | 0.02-0.03 g/s nears a loaded trailer's threshold in 15 s |
+| spiral | rate_g_per_s | 0.015 | (0, 1] | reaches 0.21 g at 15 s: near the full-load trailer's SRT of this model (0.245 g) |
 | spiral | lead_in_s | 1.0 | [0, 60] | straight at speed before the curvature starts to grow |
 | spiral | max_ay_g | 0.6 | (0, 1.5] | curvature cap: constant radius once v²κ reaches it |
-| dlc | start_s | 2.0 | [0, 60] | straight at speed before the entry lane (ISO 3888-1) |
+| dlc | start_s | 1.0 | [0, 60] | straight at speed before the entry lane (ISO 3888-1) |
 | dlc | offset_m | 3.5 | (0, 10] | centre-line offset of the offset lane, to the LEFT |
-| dlc | length_scale | 1.0 | [0.5, 5] | stretches every section (1 = the standard) |
-| dlc | peak_ay_g | 0 (off) | [0, 2] | instead: stretch so that the centre line peaks at this v² κ |
+| dlc | length_scale | 1.0 | [0.5, 5] | stretches every section (1 = the standard); set peak_ay_g = 0 to use it |
+| dlc | peak_ay_g | 0.2 | [0, 2] | stretch so that the centre line peaks at this v² κ (0 = off: the standard lengths) |
 | iso3888_2 | start_s, length_scale, peak_ay_g | 2.0, 1.0, 0 | | as dlc |
 | iso3888_2 | offset_m | 4.345 | (0, 10] | lanes 1 and 3 1 m apart: b1/2 + 1 + b3/2 (see below) |
 | nato_dlc | start_s, offset_m, length_scale, peak_ay_g | 2.0, 3.5, 1.0, 0 | | 3.5 m offset assumed as ISO 3888-1 |
@@ -326,7 +326,7 @@ def _integrate_heading(s: np.ndarray, heading_fn: Callable[[np.ndarray], np.ndar
 
 @_register(
     "spiral",
-    {"rate_g_per_s": 0.025, "lead_in_s": 1.0, "max_ay_g": 0.6},
+    {"rate_g_per_s": 0.015, "lead_in_s": 1.0, "max_ay_g": 0.6},
     {"rate_g_per_s": (0.0, 1.0, True), "lead_in_s": (0.0, 60.0, False), "max_ay_g": (0.0, 1.5, True)},
     "Spiral, LEFT: a straight lead-in, then curvature growing linearly with distance, "
     "κ(s) = (ȧ_y / v³)(s − s0), so the lateral acceleration rises at ȧ_y at constant speed, capped at "
@@ -455,7 +455,8 @@ def _dlc_builder(name, sections):
         scale = p["length_scale"]
         if p["peak_ay_g"] > 0:
             if scale != 1.0:
-                raise ManoeuvreError(f"manoeuvre {name!r}: give either length_scale or peak_ay_g, not both")
+                raise ManoeuvreError(f"manoeuvre {name!r}: give either length_scale or peak_ay_g, not both "
+                                     f"(set peak_ay_g = 0 to use length_scale)")
             scale = lane_change_scale(sections, offsets, v, p["peak_ay_g"])
             if not 0.2 <= scale <= 20.0:
                 raise ManoeuvreError(f"manoeuvre {name!r} parameter peak_ay_g {p['peak_ay_g']!r} needs a length "
@@ -466,7 +467,12 @@ def _dlc_builder(name, sections):
 
 
 _LC_DEFAULTS = {"start_s": 2.0, "offset_m": 3.5, "length_scale": 1.0, "peak_ay_g": 0.0}
-_register("dlc", _LC_DEFAULTS, _LC_RANGES,
+# The project's lane change: ISO 3888-1 geometry stretched to a 0.2 g centre-line peak at every speed.
+# The standard lengths ask 0.9-2.5 g at 60-100 km/h, beyond any loaded truck (the paper's trailer stayed
+# within about ±0.4 g); at 0.2 g the lane change takes the same 12.1 s at every speed, so a 15 s run holds
+# it whole after a 1 s start, and the full-load trailer (SRT 0.245 g) comes close to wheel lift.
+_DLC_DEFAULTS = {**_LC_DEFAULTS, "start_s": 1.0, "peak_ay_g": 0.2}
+_register("dlc", _DLC_DEFAULTS, _LC_RANGES,
           "ISO 3888-1 double lane change (W = 2.59 m): 15 m entry lane, 30 m transition, 25 m offset "
           "lane 3.5 m to the LEFT, 25 m transition, 15 + 15 m exit lane; quintic transitions; start_s "
           "of straight at speed before the entry lane. peak_ay_g > 0 stretches every section so that "

@@ -22,9 +22,19 @@ Where Table 2 and the truth model describe the same physical thing, they agree a
 - tractor mass 7 098 kg (sprung + unsprung), c.g. height 0.91 m, 2.56 m behind the steer axle, drive
   axles 2.24 m and 3.63 m behind the c.g. [T2];
 - effective track of the drive and trailer dual sets 1.83 m, rolling radius 0.51 m [T2];
-- suspension roll stiffness summed over the drive axles 947 991 N m/rad and over the trailer axles
-  1 366 239 N m/rad; damping 42 038 N m s/rad split in the same proportion [T2, read as per-radian,
-  vehicle-data.md "Units of the roll stiffness and damping"].
+- the trailer's roll stiffness at its two supports, K_φs,f = 947 991 N m/rad at the fifth wheel and
+  K_φs,r = 1 366 239 N m/rad at the trailer axles [T2, read as per-radian, vehicle-data.md "Units of the
+  roll stiffness and damping"]. Table 2 describes the trailer as one sprung mass on two roll springs to
+  the road (eq. 17–18), so these are *effective* support stiffnesses: sprung body to road. The truth
+  model puts real compliances in series and derives each axle's suspension stiffness so that the series
+  chain equals Table 2 at full load (``support_suspension_stiffness``):
+  rear: trailer suspension in series with the trailer tyres;
+  front: fifth-wheel coupling (beyond its lash) in series with the tractor, whose roll stiffness is the
+  drive axles (suspension in series with tyres) in parallel with the steer axle (likewise).
+  The results — 15.5 kN m/deg per trailer axle and 10.9 kN m/deg per drive axle — sit inside the
+  literature ranges (11–23 and 9–17 kN m/deg) [lit], where reading Table 2 as bare suspension values
+  would have put the drive axles below theirs (8.3 kN m/deg). Damping C_φs = 42 038 N m s/rad is split
+  between drive and trailer axles in proportion to K_φs,f and K_φs,r.
 
 What Table 2 leaves out, the truth model adds, and the nominal model therefore does not know: tyre
 vertical compliance, the fifth-wheel roll lash and stiffness, the steer axle, unsprung masses, the
@@ -54,10 +64,20 @@ __all__ = [
     "VehicleParams",
     "WHEEL_NAMES",
     "default_vehicle",
+    "support_suspension_stiffness",
+    "K_PHI_FRONT_NM_PER_RAD",
+    "K_PHI_REAR_NM_PER_RAD",
+    "C_PHI_TOTAL_NMS_PER_RAD",
 ]
 
 G_MPS2 = 9.81
 """Gravitational acceleration (m/s^2); the same value the estimators' nominal model uses."""
+
+K_PHI_FRONT_NM_PER_RAD = 947991.0     # [T2] K_φs,f, trailer front support (fifth wheel), sprung body to road
+K_PHI_REAR_NM_PER_RAD = 1366239.0     # [T2] K_φs,r, trailer rear support (trailer axles), sprung body to road
+C_PHI_TOTAL_NMS_PER_RAD = 42038.0     # [T2] C_φs
+_STEER_SUSPENSION_NM_PER_RAD = math.degrees(5.5e3)   # [lit] steer axle 4-7 kN m/deg
+_FIFTH_WHEEL_NM_PER_RAD = 3.5e6                      # [lit; GOPS semitruck7dof]
 
 
 class ParameterError(ValueError):
@@ -200,9 +220,19 @@ class AxleParams:
         return self.tyres_per_side * self.tyre.vertical_stiffness_n_per_m
 
     @property
+    def tyre_lateral_positions_m(self) -> tuple[float, ...]:
+        """Lateral position of every tyre of the axle from its centre (left positive)."""
+        half = self.track_m / 2.0
+        if self.tyres_per_side == 1:
+            return (half, -half)
+        d = self.dual_spacing_m / 2.0
+        return (half + d, half - d, -half + d, -half - d)
+
+    @property
     def tyre_roll_stiffness_nm_per_rad(self) -> float:
-        """Roll stiffness of the axle on its tyres, k_side * T^2 / 2 (N m/rad)."""
-        return self.side_vertical_stiffness_n_per_m * self.track_m ** 2 / 2.0
+        """Roll stiffness of the axle on its tyres, k Σ y_i² over every tyre (N m/rad)."""
+        k = self.tyre.vertical_stiffness_n_per_m
+        return k * sum(y * y for y in self.tyre_lateral_positions_m)
 
 
 @dataclass(frozen=True)
@@ -216,7 +246,7 @@ class FifthWheelParams:
 
     x_m: float = 0.39                        # kingpin 0.39 m ahead of O, so L_B,f = 7.0 m at full load [T1, T2]
     height_m: float = 1.25                   # fifth-wheel plate height above ground [lit: 1.2-1.3 m]
-    roll_stiffness_nm_per_rad: float = 3.5e6
+    roll_stiffness_nm_per_rad: float = _FIFTH_WHEEL_NM_PER_RAD
     roll_lash_rad: float = math.radians(1.5)
     roll_damping_nms_per_rad: float = 2.0e4
 
@@ -232,11 +262,44 @@ class FifthWheelParams:
 # --------------------------------------------------------------------------------------------------
 # Units
 # --------------------------------------------------------------------------------------------------
+# --- Table 2's support stiffnesses -> per-axle suspension stiffness (see the module docstring) -------
+
+
+def _series(*k: float) -> float:
+    return 1.0 / sum(1.0 / x for x in k)
+
+
+def _tyre_roll_k(track_m: float, tyres_per_side: int, dual_spacing_m: float = 0.335) -> float:
+    k_tyre = TyreParams().vertical_stiffness_n_per_m
+    if tyres_per_side == 1:
+        return k_tyre * track_m ** 2 / 2.0
+    return k_tyre * (track_m ** 2 + dual_spacing_m ** 2)
+
+
+def support_suspension_stiffness() -> dict[str, float]:
+    """Per-axle suspension roll stiffness (N m/rad) such that, at full load, the trailer's effective
+    support stiffnesses (sprung body to road, springs in series) equal Table 2's K_φs,f and K_φs,r.
+
+    rear:  2 (K_s,trl ⊕ K_t,trl) = K_φs,r                      (⊕: in series)
+    front: K_fw ⊕ [2 (K_s,drv ⊕ K_t,drv) + (K_s,str ⊕ K_t,str)] = K_φs,f
+    """
+    inv = lambda k_target, k_series: 1.0 / (1.0 / k_target - 1.0 / k_series)  # noqa: E731
+    k_t_trl = _tyre_roll_k(1.83, 2)
+    k_s_trl = inv(K_PHI_REAR_NM_PER_RAD / 2.0, k_t_trl)
+    k_tractor = inv(K_PHI_FRONT_NM_PER_RAD, _FIFTH_WHEEL_NM_PER_RAD)
+    k_steer_eff = _series(_STEER_SUSPENSION_NM_PER_RAD, _tyre_roll_k(2.03, 1))
+    k_s_drv = inv((k_tractor - k_steer_eff) / 2.0, _tyre_roll_k(1.83, 2))
+    return {"steer": _STEER_SUSPENSION_NM_PER_RAD, "drive": k_s_drv, "trailer": k_s_trl}
+
+
+_K_SUSPENSION = support_suspension_stiffness()
+
+
 def _steer_axle() -> AxleParams:
     return AxleParams(
         name="steer", x_m=5.495, track_m=2.03, unsprung_mass_kg=570.0,      # [T2] 2.56+2.935; [5a]
         roll_centre_height_m=0.52,                                          # [lit] 0.50-0.55
-        roll_stiffness_nm_per_rad=math.degrees(5.5e3),                      # [lit] 4-7 kN m/deg
+        roll_stiffness_nm_per_rad=_K_SUSPENSION["steer"],                    # [lit] 4-7 kN m/deg
         roll_damping_nms_per_rad=8.0e3,
         tyres_per_side=1, steered=True)
 
@@ -245,8 +308,9 @@ def _drive_axle(name: str, x_m: float) -> AxleParams:
     return AxleParams(
         name=name, x_m=x_m, track_m=1.83, unsprung_mass_kg=785.0,            # [T2] T; [5a]
         roll_centre_height_m=0.75,                                          # [T2] z_r; [lit] 0.65-0.75
-        roll_stiffness_nm_per_rad=947991.0 / 2,                             # [T2] K_φs,f over two axles
-        roll_damping_nms_per_rad=42038.0 * 947991.0 / 2314230.0 / 2,        # [T2] C_φs, pro rata
+        roll_stiffness_nm_per_rad=_K_SUSPENSION["drive"],                    # [T2] K_φs,f, derived
+        roll_damping_nms_per_rad=C_PHI_TOTAL_NMS_PER_RAD * K_PHI_FRONT_NM_PER_RAD
+        / (K_PHI_FRONT_NM_PER_RAD + K_PHI_REAR_NM_PER_RAD) / 2,             # [T2] C_φs, pro rata
         tyres_per_side=2, driven=True)
 
 
@@ -256,8 +320,9 @@ def _trailer_axle(name: str, x_m: float) -> AxleParams:
     return AxleParams(
         name=name, x_m=x_m, track_m=1.83, unsprung_mass_kg=598.0,
         roll_centre_height_m=0.75,
-        roll_stiffness_nm_per_rad=1366239.0 / 2,                            # [T2] K_φs,r over two axles
-        roll_damping_nms_per_rad=42038.0 * 1366239.0 / 2314230.0 / 2,
+        roll_stiffness_nm_per_rad=_K_SUSPENSION["trailer"],                  # [T2] K_φs,r, derived
+        roll_damping_nms_per_rad=C_PHI_TOTAL_NMS_PER_RAD * K_PHI_REAR_NM_PER_RAD
+        / (K_PHI_FRONT_NM_PER_RAD + K_PHI_REAR_NM_PER_RAD) / 2,
         tyres_per_side=2)
 
 

@@ -42,7 +42,8 @@ def test_spiral_lead_in_rate_and_cap():
 
 def test_dlc_offset_and_lane_geometry():
     v = 60 / 3.6
-    p = build_path("dlc", v, 15.0, 2.0)
+    # The standard ISO 3888-1 lengths (the project's default stretches them to a 0.2 g peak).
+    p = build_path("dlc", v, 15.0, 2.0, {"peak_ay_g": 0.0, "start_s": 2.0})
     x0 = 2.0 * v                                   # start_s = 2 s at speed
     starts = {lab: float(p.point_at(s)[0]) for s, lab in p.phases}
     expected = np.cumsum([x0, 15.0, 30.0, 25.0, 25.0, 30.0])
@@ -67,6 +68,16 @@ def test_dlc_offset_and_lane_geometry():
     # 0.5 % tolerance: the centre-line curvature is y''/(1+y'²)^1.5, the slope at the peak is ≤ 0.1 rad
     assert k1.max() == pytest.approx(c * 3.5 / 30 ** 2, rel=0.05)
     assert k2.min() == pytest.approx(-c * 3.5 / 25 ** 2, rel=0.05)
+
+
+def test_default_dlc_peaks_at_0_2_g_and_ends_within_a_15_s_run_at_every_speed():
+    for kmh in (40, 60, 80, 100):
+        v = kmh / 3.6
+        p = build_path("dlc", v, 15.0, 2.0)
+        assert v ** 2 * np.abs(p.curvature_per_m).max() / G_MPS2 == pytest.approx(0.2, rel=1e-3)
+        s_exit = dict((lab, s) for s, lab in p.phases)["exit lane"]
+        # the same lane-change duration at every speed (same peak, same offset): 12.1 s after a 1 s start
+        assert s_exit / v == pytest.approx(13.1, abs=0.1)
 
 
 @pytest.mark.parametrize("name", ["dlc", "nato_dlc"])

@@ -26,9 +26,21 @@ def test_full_load_truth_agrees_with_table_2():
     assert v.tractor.cg_x_m - v.tractor.drive2.x_m == pytest.approx(3.63)   # l_A3
     assert v.tractor.steer.x_m - v.tractor.cg_x_m == pytest.approx(2.56)    # L_A,f
     assert v.tractor.drive1.track_m == v.trailer.trailer1.track_m == pytest.approx(1.83)  # T
-    k_f = v.tractor.drive1.roll_stiffness_nm_per_rad + v.tractor.drive2.roll_stiffness_nm_per_rad
-    k_r = sum(a.roll_stiffness_nm_per_rad for a in v.trailer.axles)
-    assert k_f == pytest.approx(947991.0) and k_r == pytest.approx(1366239.0)
+    # Table 2's K_φs,f and K_φs,r are the trailer's effective support stiffnesses (sprung body to road):
+    # the truth model's springs in series must reproduce them exactly at full load.
+    def series(*k):
+        return 1.0 / sum(1.0 / x for x in k)
+
+    def chain(a):
+        return series(a.roll_stiffness_nm_per_rad, a.tyre_roll_stiffness_nm_per_rad)
+
+    k_r = sum(chain(a) for a in v.trailer.axles)
+    k_tractor = sum(chain(a) for a in v.tractor.axles)
+    k_f = series(v.fifth_wheel.roll_stiffness_nm_per_rad, k_tractor)
+    assert k_f == pytest.approx(947991.0, rel=1e-12) and k_r == pytest.approx(1366239.0, rel=1e-12)
+    # ... and each axle's suspension then lies in the literature range (vehicle-data.md), kN m/deg.
+    per_deg = {a.name: math.radians(a.roll_stiffness_nm_per_rad) / 1e3 for a in v.axles}
+    assert 4 <= per_deg["steer"] <= 7 and 9 <= per_deg["drive1"] <= 17 and 11 <= per_deg["trailer1"] <= 23
     c = sum(a.roll_damping_nms_per_rad for a in v.axles if not a.steered)
     assert c == pytest.approx(42038.0)
 
