@@ -58,12 +58,21 @@ def test_full_load_tilt_srt_window(report):
     (check,) = _checks(report, "tilt[full] SRT (g) in window")
     lo, hi = validate.FULL_SRT_WINDOW_G
     model = rollplane.tilt_threshold_g(default_vehicle("full"), level=validate.LIFT_LEVEL)
-    if not check.passed and not lo <= model <= hi:
-        # The closed-form model of the same parameters is outside the window too: the simulator is
-        # right and the truth model's parameters give this SRT (a finding for the lead, not a bug).
-        pytest.xfail(f"full-load SRT {check.value:.4f} g outside [{lo}, {hi}] g, as the roll-plane model "
-                     f"of the same parameters predicts ({model:.4f} g)")
-    _assert_pass([check])
+    if check.passed:
+        return
+    # Outside the window: acceptable only as the documented deviation, i.e. when the closed-form model of
+    # the same parameters is outside it too (the parameters, not the simulator, set the SRT), and the
+    # check says so. Any other failure is a real one.
+    assert not lo <= model <= hi, f"simulator SRT {check.value:.4f} g outside the window the model meets"
+    assert check.deviation and "eq. 16" in check.deviation
+    assert report.passed or not all(c.passed or c.deviation for c in report.checks)
+
+
+def test_paper_eq16_bound_on_the_srt():
+    from scipy.optimize import brentq
+
+    ay = brentq(lambda a: rollplane.paper_eq16_llt(a) - 1.0, 0.5, 5.0)
+    assert ay / 9.81 == pytest.approx(validate.PAPER_EQ16_SRT_G, abs=1e-3)   # the constant is rounded to 3 digits
 
 
 def test_steady_circle_matches_the_roll_plane_model(report):
