@@ -62,7 +62,7 @@ from .params import G_MPS2, WHEEL_NAMES, VehicleParams
 from .suspension import fifth_wheel_roll_torque_nm, open_differential_torques_nm, roll_spring_torque_nm
 from .truth import llt_units
 from .tyre import longitudinal_slip, rolling_resistance_torque_nm, slip_angle, tyre_forces
-from .urdf_gen import (AXLE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
+from .urdf_gen import (AXLE_LINKS, BOGIE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
                        TRAILER_LINK, WHEEL_LINKS, build_model, imu_position_V_m, urdf_xml)
 
 __all__ = [
@@ -410,15 +410,20 @@ class Simulator:
         self._n_axles = len(v.axles)
         self._aero_height_m = v.aero.centre_height_m
         self._axle_slots = [np.array([WHEEL_NAMES.index(w) for w in a.wheel_names]) for a in v.axles]
-        # housing-reaction routing (step 6): a (6, 14) map from [spin torques (10), drive torques (4)]
-        # to the torque vectors on the five axle links and the tractor, times each wheel's spin axis
+        # housing-reaction routing (step 5): a (3, 14) map from [spin torques (10), drive torques (4)]
+        # to torque vectors (times each wheel's spin axis) on the bodies the axles are rigid with in
+        # pitch: the tractor (steer axle; it also takes the drive reaction), the drive bogie, the trailer
+        # bogie. The axles' roll joints pass any moment about the wheel's spin axis, which is normal to
+        # the roll axis, so cancelling the housing reaction there is the same as on the axle.
         nd = len(self._drive_slots)
+        targets = [-1, L[BOGIE_LINKS[0]], L[BOGIE_LINKS[1]]]
+        target_of = {a.name: (0 if a.steered else 1 if a in v.tractor.axles else 2) for a in v.axles}
         self._reaction_cols = np.concatenate([np.arange(10), self._drive_slots])
-        self._reaction_map = np.zeros((len(v.axles) + 1, 10 + nd))
-        for r_i, sl in enumerate(self._axle_slots):
-            self._reaction_map[r_i, sl] = 1.0
-        self._reaction_map[-1, 10:] = -1.0
-        self._reaction_links = [*self._axle_links, -1]
+        self._reaction_map = np.zeros((3, 10 + nd))
+        for a, sl in zip(v.axles, self._axle_slots):
+            self._reaction_map[target_of[a.name], sl] = 1.0
+        self._reaction_map[0, 10:] = -1.0
+        self._reaction_links = targets
         self._k_roll = np.array([a.roll_stiffness_nm_per_rad for a in v.axles])
         self._c_roll = np.array([a.roll_damping_nms_per_rad for a in v.axles])
         self._wheelbase_m = v.tractor.steer.x_m - v.tractor.tandem_x_m
@@ -677,7 +682,7 @@ class Simulator:
             # tyre neither makes nor loses energy (T ω = F_x v at zero slip); else the drive would be
             # r_e / r_loaded = 7 % too effective
             tau_spin -= (self._r_e - pos[:, 2]) * fx
-            # rows: the axle housings (+ their wheels' spin torques), then the tractor (− the drive torques)
+            # rows: tractor (steer wheels' spin torques − the drive torques), drive bogie, trailer bogie
             tq = (self._reaction_map * np.concatenate([tau_spin, tau_drive])) @ np.column_stack([yx, yy, yz])[self._reaction_cols]
             for link, t3 in zip(self._reaction_links, tq.tolist()):
                 p.applyExternalTorque(b, link, t3, p.WORLD_FRAME, physicsClientId=c)

@@ -59,6 +59,7 @@ __all__ = [
     "SPIN_JOINTS",
     "STEER_JOINTS",
     "BOGIE_JOINTS",
+    "BOGIE_LINKS",
     "FIFTH_WHEEL_JOINTS",
     "imu_position_V_m",
     "MassProps",
@@ -96,6 +97,7 @@ WHEEL_LINKS: Mapping[str, str] = MappingProxyType({w: f"wheel_{w}" for w in WHEE
 SPIN_JOINTS: Mapping[str, str] = MappingProxyType({w: f"{w}_spin" for w in WHEEL_NAMES})
 STEER_JOINTS: tuple[str, str] = ("steer_l_steer", "steer_r_steer")
 BOGIE_JOINTS: tuple[str, str] = ("drive_bogie_pitch", "trailer_bogie_pitch")
+BOGIE_LINKS: tuple[str, str] = ("drive_bogie", "trailer_bogie")
 FIFTH_WHEEL_JOINTS: tuple[str, str, str] = ("fifth_wheel_yaw", "fifth_wheel_pitch", "fifth_wheel_roll")
 STEER_LIMIT_RAD = 0.7
 
@@ -325,7 +327,7 @@ def build_model(vehicle: VehicleParams) -> UrdfModel:
                 joints.append(UrdfJoint(SPIN_JOINTS[f"{a.name}_{side}"], "continuous", AXLE_LINKS[a.name],
                                         WHEEL_LINKS[f"{a.name}_{side}"], (0, 1, 0)))
 
-    add_tandem("drive_bogie", BOGIE_JOINTS[0], TRACTOR_LINK, (tr.drive1, tr.drive2))
+    add_tandem(BOGIE_LINKS[0], BOGIE_JOINTS[0], TRACTOR_LINK, (tr.drive1, tr.drive2))
 
     # --- fifth wheel: yaw, pitch (free), roll (coupling), all at the kingpin on the plate ----------
     links.append(UrdfLink("fifth_wheel_turntable", p_king, fw_link))
@@ -343,7 +345,7 @@ def build_model(vehicle: VehicleParams) -> UrdfModel:
                 (tl.length_m, tl.width_m, tl.body_height_m), (0.85, 0.86, 0.88, 1.0)),)))
     joints.append(UrdfJoint(FIFTH_WHEEL_JOINTS[2], "continuous", "fifth_wheel_cradle", TRAILER_LINK, (1, 0, 0)))
 
-    add_tandem("trailer_bogie", BOGIE_JOINTS[1], TRAILER_LINK, tl.axles)
+    add_tandem(BOGIE_LINKS[1], BOGIE_JOINTS[1], TRAILER_LINK, tl.axles)
     return UrdfModel(f"tractor_semitrailer_{vehicle.loading.name}", tuple(links), tuple(joints), ride)
 
 
