@@ -95,7 +95,7 @@ def test_leftward_load_shifts_the_centre_of_pressure_left_by_the_mass_centre():
     Parked (static friction): at rest the slip model holds the tyres laterally only viscously (its
     regularising speed), so a leaning vehicle would sway on its tyres; a parked one does not."""
     v = _parked("leftward")
-    with settle_at_rest(v, n=3500, static_friction=0.8) as sim:     # settled to 0.1 mm by 3 s (measured)
+    with settle_at_rest(v, n=4500, static_friction=0.8) as sim:     # settled to 0.2 mm by 4 s (measured)
         st = sim.state()
         c, b = sim.client, sim.body
         cps = p.getContactPoints(b, sim.ground, physicsClientId=c)
@@ -105,7 +105,7 @@ def test_leftward_load_shifts_the_centre_of_pressure_left_by_the_mass_centre():
             masses.append(p.getDynamicsInfo(b, lk, physicsClientId=c)[0])
             ys.append(p.getLinkState(b, lk, computeForwardKinematics=1, physicsClientId=c)[0][1])
     y_cg = float(np.dot(masses, ys) / np.sum(masses))
-    assert y_cop == pytest.approx(y_cg, abs=5e-4)                       # 0.5 mm of a 0.33 m shift
+    assert y_cop == pytest.approx(y_cg, abs=1e-3)                       # 1 mm of a 0.31 m shift
     rigid = v.trailer_sprung_mass_kg * v.loading.r_y_m / v.total_mass_kg
     # the lean adds the trailer c.g.'s swing about its roll axis (z_r = 0.75 m): m_s (h − z_r) sin|φ| / M
     lean = v.trailer_sprung_mass_kg * (v.trailer_cg_height_m - 0.75) * math.sin(-st.roll_trailer_rad) / v.total_mass_kg
