@@ -171,14 +171,15 @@ def _ro(a) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------
 # State snapshot
 # --------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SimState:
     """One frozen snapshot of the simulation (SI units, world frame W unless the name says B = body).
 
     Arrays over wheels have shape (10,) in ``WHEEL_NAMES`` order. Sprung-body poses are their centres
     of mass (PyBullet's link inertial frames, axes along the body), quaternions (x, y, z, w).
 
-    - ``fz_n``: contact normal force per wheel (summed over its contact points, last step);
+    - ``fz_n``: contact normal force per wheel (summed over its contact points) of the last step, so
+      zero before the first step;
       ``fx_n``, ``fy_n``: tyre forces in each wheel's heading frame applied in the last step.
     - ``llt_a``, ``llt_b``: truth LLT of the drive axles and the trailer axles (``testbed.truth``).
     - ``roll_*_rad``: sprung-body roll w.r.t. the road (ZYX Euler); ``articulation_rad`` = ψ_tractor −
@@ -288,6 +289,12 @@ class Simulator:
       world at t = 0 (m, m, rad). Keyword-only extra.
     - ``ackermann``: steer the two front wheels to Ackermann angles of the bicycle angle (default), or
       both to the same angle.
+    - ``contact``: the tyres' normal-force model, ``"bullet"`` (default) or ``"spring"``
+      (``CONTACT_MODELS``).
+
+    At rest with the tyre model on, the tyres hold the vehicle laterally only through the slip model's
+    regularised (viscous) forces, so an unbalanced vehicle (an offset load) sways on its tyres: use
+    ``static_friction`` for tests at rest.
 
     Attributes: ``wheel_names`` (= ``WHEEL_NAMES``), ``time_s``, ``n_steps``, ``dt_s``, ``vehicle``,
     ``client`` and ``body`` (PyBullet ids, for tests), ``ground``.
