@@ -8,9 +8,11 @@ same moment. What is measured, and how:
   A = a block of bare ``p.stepSimulation`` calls from that state (same model, same contacts, nothing
   else), B = a block of ``Simulator.step`` from the same state, C = a whole ``simulate()`` run
   (everything a run does per step: tyres, springs, driveline, driver, sensors, truth, recording,
-  estimators, set-up) divided by its physics steps. Costs are per-thread CPU time
-  (``time.thread_time``: the machine is shared, and a preempted thread is not charged); wall times
-  are kept in the details. Medians over the repeats.
+  estimators, set-up) divided by its physics steps. Costs are the process's CPU time
+  (``time.process_time``: the machine is shared, and a process waiting for a core is not charged);
+  wall times are kept in the details. Medians over the repeats. Measured for the default tyre
+  contact model of ``testbed.run.simulate`` (the figures with targets) and for every other
+  ``testbed.sim.CONTACT_MODELS`` entry (``[model]`` rows).
 - **Real-time factor** (``realtime_run``): a 15 s double lane change at 1 kHz (plus its settling, which
   is simulated too) in a fresh worker process of its own (one core), then its MCAP log written to
   memory: simulated time / wall time, and the log's share of simulate + log. The same worker reports
@@ -208,19 +210,39 @@ def _median(xs) -> float:
 
 
 class _Clock:
-    """CPU time of this thread and wall time, started together."""
+    """CPU time of this process (every thread: a BLAS call may use helper threads) and wall time."""
 
     def __init__(self) -> None:
-        self.cpu0, self.wall0 = time.thread_time(), time.perf_counter()
+        self.cpu0, self.wall0 = time.process_time(), time.perf_counter()
 
     def stop(self) -> tuple[float, float]:
-        return time.thread_time() - self.cpu0, time.perf_counter() - self.wall0
+        return time.process_time() - self.cpu0, time.perf_counter() - self.wall0
 
 
 # --------------------------------------------------------------------------------------------------
 # Step costs: bare stepSimulation vs Simulator.step vs simulate(), interleaved
 # --------------------------------------------------------------------------------------------------
-def _settled_simulator(sizes: BenchSizes):
+def _contact_models() -> tuple[str | None, tuple[str, ...]]:
+    """(default, all) tyre contact models: ``testbed.run.simulate``'s default ``contact`` and
+    ``testbed.sim.CONTACT_MODELS``; (None, (None,)) for a simulator without the choice."""
+    import inspect
+
+    from . import sim as sim_mod
+    from .run import simulate
+
+    models = tuple(getattr(sim_mod, "CONTACT_MODELS", ()))
+    param = inspect.signature(simulate).parameters.get("contact")
+    if not models or param is None or param.default is inspect.Parameter.empty:
+        return None, (None,)
+    default = param.default
+    return default, (default, *(m for m in models if m != default))
+
+
+def _contact_kw(contact: str | None) -> dict[str, str]:
+    return {} if contact is None else {"contact": contact}
+
+
+def _settled_simulator(sizes: BenchSizes, contact: str | None = None):
     """A ``Simulator`` driven straight at ``speed_kmh`` for ``step_settle_s`` by the run's speed
     controller (100 Hz, as ``testbed.run``); returns (sim, held drive torque)."""
     from .driver import SpeedController
@@ -229,7 +251,7 @@ def _settled_simulator(sizes: BenchSizes):
 
     veh = default_vehicle(sizes.loading)
     v0 = sizes.speed_kmh / 3.6
-    sim = Simulator(veh, sizes.dt_s, initial_speed_mps=v0)
+    sim = Simulator(veh, sizes.dt_s, initial_speed_mps=v0, **_contact_kw(contact))
     ctrl = SpeedController(v0, veh)
     every = max(1, int(round(0.01 / sizes.dt_s)))
     torque = 0.0
@@ -259,9 +281,10 @@ def _physics_steps(result) -> int:
     return cfg.n_settle_steps + (len(result.timeseries) - 1) * cfg.output_stride
 
 
-def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
+def step_costs(sizes: BenchSizes = FULL, contact: str | None = None) -> dict[str, Any]:
     """Per-step cost (s) of bare ``stepSimulation`` (A), ``Simulator.step`` (B) and a whole
-    ``simulate()`` run (C), interleaved A B C … ``step_repeats`` times (module docstring).
+    ``simulate()`` run (C), interleaved A B C … ``step_repeats`` times (module docstring), with the
+    tyre contact model ``contact`` (None: the simulator's default).
 
     Returns medians (``bare_cpu_s``, ``step_cpu_s``, ``loop_cpu_s`` and their ``*_wall_s``), the ratios,
     the raw lists, and the contact counts seen after the A and B blocks (the bare step must see the
@@ -271,7 +294,7 @@ def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
 
     from .run import simulate
 
-    sim, torque = _settled_simulator(sizes)
+    sim, torque = _settled_simulator(sizes, contact)
     try:
         c = sim.client
         saved = p.saveState(physicsClientId=c)
@@ -305,7 +328,7 @@ def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
             contacts["after_step"].append(_n_contacts(sim))
             # C: a whole run
             clk = _Clock()
-            result = simulate(loop_cfg)
+            result = simulate(loop_cfg, **_contact_kw(contact))
             cpu, wall = clk.stop()
             loop_steps = _physics_steps(result)
             raw["loop_cpu"].append(cpu / loop_steps)
@@ -320,7 +343,7 @@ def step_costs(sizes: BenchSizes = FULL) -> dict[str, Any]:
         "loop_ratio": med["loop_cpu_s"] / med["bare_cpu_s"],
         "step_ratio_wall": med["step_wall_s"] / med["bare_wall_s"],
         "loop_ratio_wall": med["loop_wall_s"] / med["bare_wall_s"],
-        "block_steps": n, "repeats": sizes.step_repeats, "loop_run_steps": loop_steps,
+        "contact": contact, "block_steps": n, "repeats": sizes.step_repeats, "loop_run_steps": loop_steps,
         "loop_run": {"manoeuvre": loop_cfg.manoeuvre, "loading": loop_cfg.loading,
                      "speed_kmh": loop_cfg.speed_kmh, "duration_s": loop_cfg.duration_s,
                      "settle_s": loop_cfg.settle_s},
@@ -348,30 +371,16 @@ def peak_rss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
 
 
-def _unique_columns(result):
-    """``result`` with each repeated column name of ``timeseries`` / ``samples`` kept once (the last,
-    i.e. the sensor field over the truth field of the same name); a no-op when none repeats. Returns
-    (result, names that repeated). Works around a ``testbed.run`` whose truth and sensor columns share
-    names, which ``write_run_log`` rightly refuses, so that the campaign and log costs can be measured."""
-    dup = sorted({c for df in (result.timeseries, result.samples) for c in df.columns[df.columns.duplicated()]})
-    if dup:
-        result.timeseries = result.timeseries.loc[:, ~result.timeseries.columns.duplicated(keep="last")]
-        result.samples = result.samples.loc[:, ~result.samples.columns.duplicated(keep="last")]
-    return result, dup
-
-
 def simulate_for_bench(config):
     """``testbed.run.simulate`` as the bench's ``run_fn``: the same run, with its CPU and wall time,
     physics steps and the worker's peak memory in ``summary["bench"]`` (which the campaign writes into
-    the run's JSON), and repeated column names kept once (``_unique_columns``)."""
+    the run's JSON)."""
     from .run import simulate
 
     c0, w0 = time.process_time(), time.perf_counter()
     result = simulate(config)
     bench = {"sim_cpu_s": time.process_time() - c0, "sim_wall_s": time.perf_counter() - w0,
              "physics_steps": _physics_steps(result), "dt_s": config.dt_s}
-    result, dup = _unique_columns(result)
-    bench["repeated_columns"] = dup
     bench["peak_rss_bytes"] = peak_rss_bytes()
     # execute_run copies the summary shallowly before writing the log: the log's times, added to
     # this same dict by write_log_for_bench, still reach the run's JSON
@@ -460,8 +469,6 @@ def estimator_costs(samples, *, estimator_rate_hz: float = 10.0, repeats: int = 
 
     if len(samples) == 0:
         raise BenchError("estimator_costs needs at least one sample")
-    # RunResult.samples may repeat a column name (truth and sensor fields sharing a name): keep one
-    samples = samples.loc[:, ~samples.columns.duplicated()]
     records = samples.to_dict("records")
     out: dict[str, dict[str, float]] = {}
     for name in (sorted(registry()) if names is None else list(names)):
@@ -752,8 +759,13 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
 
     with tempfile.TemporaryDirectory(prefix="llt-bench-") as tmp:
         wd = Path(work_dir) if work_dir is not None else Path(tmp)
-        sc = stage("step_costs", "step costs: bare stepSimulation / Simulator.step / simulate(), interleaved ...",
-                   step_costs, sizes)
+        default_contact, contacts = _contact_models()
+        by_contact = {}
+        for model in contacts:
+            by_contact[model] = stage(f"step_costs[{model}]", f"step costs{'' if model is None else f' (contact={model})'}:"
+                                      f" bare stepSimulation / Simulator.step / simulate(), interleaved ...",
+                                      step_costs, sizes, model)
+        sc = by_contact[default_contact]
         rt = stage("realtime", "real-time factor: a paper-length campaign task in a worker of its own ...",
                    realtime_run, sizes, wd / "realtime")
         samples = rt.pop("samples")
@@ -773,16 +785,14 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
     except OSError:
         pass
     warnings = []
-    if rt["repeated_columns"]:
-        warnings.append(f"simulate() returned repeated column names {rt['repeated_columns']} in its timeseries and "
-                        f"samples; write_run_log refuses them, so the bench kept the last of each "
-                        f"(testbed.bench.simulate_for_bench)")
     if rt["rolled_over"]:
         warnings.append(f"the real-time run rolled over at {rt['rollover_time_s']} s: shorter than a paper run")
-    if len({sc["contacts"]["saved"], *sc["contacts"]["after_restore"], *sc["contacts"]["after_bare"],
-            *sc["contacts"]["after_step"]}) > 1:
-        warnings.append(f"contact counts differ between the bare and the full blocks: {sc['contacts']}")
-    details.update({"step_costs": sc, "realtime": rt, "estimators": ec, "campaign": camp, "replay": rp,
+    for model, m in by_contact.items():
+        cs = m["contacts"]
+        if len({cs["saved"], *cs["after_restore"], *cs["after_bare"], *cs["after_step"]}) > 1:
+            warnings.append(f"contact={model}: contact counts differ between the bare and the full blocks: {cs}")
+    details.update({"contact_default": default_contact, "step_costs": sc,
+                    "step_costs_other_contact": {m: v for m, v in by_contact.items() if m != default_contact}, "realtime": rt, "estimators": ec, "campaign": camp, "replay": rp,
                     "replay_paper_length_log": rp_long, "paper_extrapolation": ex,
                     "profile_scale": {k: v for k, v in prof.items() if k != "top"}, "pybullet_call_us": calls,
                     "stages_s": stages, "bench_wall_s": time.perf_counter() - t_start, "warnings": warnings})
@@ -791,15 +801,30 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
     rt_run = f"{rt['config']['manoeuvre']} {rt['config']['loading']} {rt['config']['speed_kmh']:g} km/h, " \
              f"{rt['config']['duration_s']:g} s + {rt['config']['settle_s']:g} s settling"
     rolled = f"; rolled over at {rt['rollover_time_s']:.2f} s" if rt["rolled_over"] else ""
+    model_note = "" if default_contact is None else f"contact={default_contact}; "
     figs = [
         Figure("bare_step_us", "bare stepSimulation, per step", 1e6 * sc["bare_cpu_s"], "us",
-               note=f"CPU time; {sc['contacts']['saved']} contacts"),
+               note=f"{model_note}CPU time; {sc['contacts']['saved']} Bullet contacts"),
         Figure("sim_step_us", "Simulator.step, per step", 1e6 * sc["step_cpu_s"], "us", note="CPU time"),
         Figure("loop_step_us", "simulate() (full loop), per step", 1e6 * sc["loop_cpu_s"], "us",
                note=f"CPU time; {sc['loop_run_steps']}-step runs"),
         Figure("step_ratio", "Simulator.step / bare step", sc["step_ratio"], "x"),
         Figure("loop_ratio", "full loop / bare step", sc["loop_ratio"], "x", TARGET_LOOP_RATIO, "max",
                note=f"wall-time ratio {sc['loop_ratio_wall']:.2f}"),
+    ]
+    for model, m in by_contact.items():
+        if model == default_contact:
+            continue
+        figs += [
+            Figure(f"bare_step_us.{model}", f"[{model}] bare stepSimulation, per step", 1e6 * m["bare_cpu_s"], "us",
+                   note=f"contact={model}; {m['contacts']['saved']} Bullet contacts"),
+            Figure(f"sim_step_us.{model}", f"[{model}] Simulator.step, per step", 1e6 * m["step_cpu_s"], "us"),
+            Figure(f"loop_step_us.{model}", f"[{model}] simulate(), per step", 1e6 * m["loop_cpu_s"], "us"),
+            Figure(f"loop_ratio.{model}", f"[{model}] full loop / bare step", m["loop_ratio"], "x"),
+            Figure(f"rtf_cpu.{model}", f"[{model}] real-time factor (CPU, from simulate())",
+                   sizes.dt_s / m["loop_cpu_s"], "x", note=f"{m['loop_run_steps']}-step runs, set-up included"),
+        ]
+    figs += [
         Figure("rtf_wall", "real-time factor (wall, one worker)", rt["rtf_wall"], "x", TARGET_RTF, "min",
                note=rt_run + rolled),
         Figure("rtf_cpu", "real-time factor (CPU time)", rt["rtf_cpu"], "x", note="same run"),
@@ -876,7 +901,7 @@ def format_table(result: BenchResult) -> str:
     lines.append("")
     lines.append(f"{m.get('cpu_count')} CPUs, Python {m.get('python')}, pybullet {m.get('pybullet', '?')}{load}"
                  + ("; QUICK sizes: figures are not representative" if result.quick else ""))
-    lines.append("CPU time = time.thread_time of the measuring process; EXTRAPOLATED = computed from measured "
+    lines.append("CPU time = time.process_time of the measuring process; EXTRAPOLATED = computed from measured "
                  "per-run costs (testbed.bench.extrapolate_paper), not run.")
     return "\n".join(lines)
 
