@@ -135,8 +135,7 @@ def test_paper_campaign_is_the_papers_grid():
     for r in c.runs:
         assert (r.duration_s, r.dt_s, r.estimator_rate_hz, r.sensors, r.seed) == (15.0, 0.001, 10.0, "ideal", 0)
         assert r.estimators == ESTIMATORS
-    assert c.runs[0].manoeuvre_params == {"rate_g_per_s": 0.025}
-    assert c.runs[-1].manoeuvre_params == {"start_s": 2.0}
+    assert all(r.manoeuvre_params == {} for r in c.runs)      # the registry's defaults
     assert len(c.source_sha256) == 64 and "[grid]" in c.source_text
 
 
@@ -219,6 +218,13 @@ def test_unknown_estimator_named_when_registry_available():
         pytest.skip("built-in estimator registry not importable yet")
     with pytest.raises(ConfigError, match=r"run\.estimators\[1\]: .*'nonesuch'"):
         parse_campaign(_toml(run='estimators = ["kamnik2003", "nonesuch"]'), "e.toml")
+
+
+def test_manoeuvre_params_go_to_their_manoeuvre_only():
+    c = parse_campaign(_toml(grid='manoeuvres = ["spiral", "dlc"]\nloadings = ["full"]\nspeeds_kmh = [40]',
+                             run="[run.manoeuvre_params.spiral]\nrate_g_per_s = 0.02"), "p.toml")
+    assert [(r.manoeuvre, dict(r.manoeuvre_params)) for r in c.runs] == [("spiral", {"rate_g_per_s": 0.02}),
+                                                                         ("dlc", {})]
 
 
 def test_multiple_grids_and_all_loadings():
