@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 import os
+from itertools import chain
 import tempfile
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -61,7 +62,7 @@ import pybullet as p
 from .params import G_MPS2, WHEEL_NAMES, VehicleParams
 from .suspension import fifth_wheel_roll_torque_nm, open_differential_torques_nm, roll_spring_torque_nm
 from .truth import llt_units
-from .tyre import longitudinal_slip, rolling_resistance_torque_nm, slip_angle, tyre_forces
+from .tyre import rolling_resistance_torque_nm, tyre_forces
 from .urdf_gen import (AXLE_LINKS, BOGIE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
                        TRAILER_LINK, WHEEL_LINKS, build_model, imu_position_V_m, urdf_xml)
 
@@ -74,6 +75,7 @@ __all__ = [
     "CONTACT_BREAKING_THRESHOLD_M",
     "CONTACT_MODELS",
     "ackermann_angles",
+    "slips",
     "quat_to_matrix",
     "euler_zyx",
     "sensor_input",
@@ -156,6 +158,13 @@ def ackermann_angles(steer_rad: float, wheelbase_m: float, kingpin_track_m: floa
     td = math.tan(steer_rad)
     h = 0.5 * kingpin_track_m * td
     return (math.atan2(wheelbase_m * td, wheelbase_m - h), math.atan2(wheelbase_m * td, wheelbase_m + h))
+
+
+def slips(omega_radps, vx_mps, vy_mps, rolling_radius_m, v_min_mps: float = SLIP_V_MIN_MPS):
+    """(κ, α) of ``testbed.tyre.longitudinal_slip`` and ``slip_angle`` with one shared denominator
+    max(|v_x|, v_min) (the per-step hot path; a test pins the equality)."""
+    v_den = np.maximum(np.abs(vx_mps), v_min_mps)
+    return (omega_radps * rolling_radius_m - vx_mps) / v_den, -np.arctan2(vy_mps, v_den)
 
 
 def _wrap(a: float) -> float:
@@ -625,18 +634,20 @@ class Simulator:
         # 1. batched queries: joint (angle, rate); link COM pos, orn, v, omega (13 numbers per link)
         js = p.getJointStates(b, self._query_joints, physicsClientId=c)
         ls = p.getLinkStates(b, self._query_links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
-        jq = np.array([s[:2] for s in js])
-        lk = np.array([s[0] + s[1] + s[6] + s[7] for s in ls])
-        if not (np.isfinite(jq).all() and np.isfinite(lk).all()):
+        q = np.array([s[0] for s in js])
+        qd = np.array([s[1] for s in js])
+        lk = np.fromiter(chain.from_iterable(s[0] + s[1] + s[6] + s[7] for s in ls), float, 13 * len(ls))
+        if not (np.isfinite(lk).all() and np.isfinite(qd).all()):
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
+        lk = lk.reshape(-1, 13)
         self._trailer_prev = lk[10]                       # for the one-step accelerations in state()
         lk = lk[:10]
         pos, vel, omg = lk[:, 0:3], lk[:, 7:10], lk[:, 10:13]
         qx, qy, qz, qw = lk[:, 3], lk[:, 4], lk[:, 5], lk[:, 6]
-        spin = jq[:10, 1]
+        spin = qd[:10]
         n_ax = self._n_axles
-        phi, phid = jq[10:10 + n_ax, 0], jq[10:10 + n_ax, 1]
-        phi_fw, phid_fw = jq[10 + n_ax, 0], jq[10 + n_ax, 1]
+        phi, phid = q[10:10 + n_ax], qd[10:10 + n_ax]
+        phi_fw, phid_fw = float(q[10 + n_ax]), float(qd[10 + n_ax])
 
         # spin axis of each wheel (its y axis, world) from the quaternion (x, y, z, w)
         yx = 2.0 * (qx * qy - qw * qz)
@@ -659,8 +670,7 @@ class Simulator:
             vcy = vel[:, 1] + wz * rx - wx * rz
             vx = vcx * hx + vcy * hy
             vy = vcy * hx - vcx * hy
-            kappa = longitudinal_slip(spin, vx, self._r_e, v_min_mps=SLIP_V_MIN_MPS)
-            alpha = slip_angle(vx, vy, v_min_mps=SLIP_V_MIN_MPS)
+            kappa, alpha = slips(spin, vx, vy, self._r_e)
             # 4. tyre forces, applied at the contact points
             if self._single_tyre is not None:
                 fx, fy = tyre_forces(fz, kappa, alpha, self._single_tyre, self._n_tyres)

@@ -17,7 +17,7 @@ import pytest
 from testbed.params import G_MPS2, LOADINGS, WHEEL_NAMES, default_vehicle, with_changes
 from testbed.sensors import SensorModel
 from testbed.sim import (CONTACT_MODELS, DRAWN_LINKS, SimulationError, Simulator, ackermann_angles, euler_zyx,
-                         quat_to_matrix, sensor_input)
+                         quat_to_matrix, sensor_input, slips)
 from testbed.suspension import (fifth_wheel_roll_torque_nm, lash_excess_rad, open_differential_torques_nm,
                                 roll_spring_torque_nm)
 
@@ -295,6 +295,15 @@ def test_suspension_torques_oppose_roll_and_the_fifth_wheel_has_lash():
     np.testing.assert_allclose(open_differential_torques_nm(4000.0), [1000.0] * 4)
     with pytest.raises(ValueError, match="n_driven"):
         open_differential_torques_nm(1.0, 0)
+
+
+def test_inlined_slips_are_the_tyre_modules_definitions():
+    from testbed.tyre import longitudinal_slip, slip_angle
+    rng = np.random.default_rng(1)
+    w, vx, vy = rng.normal(40, 5, 50), rng.normal(0, 20, 50), rng.normal(0, 1, 50)
+    k, a = slips(w, vx, vy, 0.51, 3.0)
+    np.testing.assert_array_equal(k, longitudinal_slip(w, vx, 0.51, v_min_mps=3.0))
+    np.testing.assert_array_equal(a, slip_angle(vx, vy, v_min_mps=3.0))
 
 
 def test_ackermann_and_rotation_helpers():
