@@ -459,7 +459,9 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     }
     try:
         prov = provenance()
-        prov.update({k: v for k, v in dict(task.get("git", {})).items() if v is not None})
+        for k, v in dict(task.get("git", {})).items():   # the worker's own checkout first, else the submitter's
+            if v is not None and prov.get(k) is None:
+                prov[k] = v
         doc["provenance"] = prov
         run_fn = _resolve(task.get("run_fn"), DEFAULT_RUN_FN)
         result = run_fn(cfg)
