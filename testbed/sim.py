@@ -137,6 +137,21 @@ def quat_to_matrix(q) -> np.ndarray:
     ], axis=-2)
 
 
+def _matrix1(q) -> np.ndarray:
+    """quat_to_matrix for one quaternion, in scalar maths (state() calls it at the output rate)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _cross(a, b) -> np.ndarray:
+    """a × b for two 3-vectors (np.cross costs ~10 µs on 3-vectors)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def euler_zyx(q) -> tuple[float, float, float]:
     """(roll, pitch, yaw) of R = Rz(yaw) Ry(pitch) Rx(roll) from a quaternion (x, y, z, w).
 
@@ -751,22 +766,22 @@ class Simulator:
         q = np.array([s[0] for s in js])
         qd = np.array([s[1] for s in js])
         n_ax = len(self._roll)
-        R_tr = quat_to_matrix(qb)
-        R_tl = quat_to_matrix(q_tl)
+        R_tr = _matrix1(qb)
+        R_tl = _matrix1(q_tl)
         # tractor c.g. point and front axle (points of the tractor body)
         r_cg = R_tr @ self._r_B_tractor_cg
-        v_cg = vb + np.cross(wb, r_cg)
+        v_cg = vb + _cross(wb, r_cg)
         speed = float(v_cg @ R_tr[:, 0])
         p_fa = pb + R_tr @ self._r_B_front_axle
         # trailer IMU point and accelerations over the last step
         r_imu = R_tl @ self._r_B_imu
         p_imu = p_tl + r_imu
-        v_imu = v_tl + np.cross(w_tl, r_imu)
+        v_imu = v_tl + _cross(w_tl, r_imu)
         if self._trailer_prev is not None and self.n_steps > 0:
             prev = self._trailer_prev
             a_tl = (v_tl - prev[7:10]) / self.dt_s
-            r_imu_prev = quat_to_matrix(prev[3:7]) @ self._r_B_imu
-            v_imu_prev = prev[7:10] + np.cross(prev[10:13], r_imu_prev)
+            r_imu_prev = _matrix1(prev[3:7]) @ self._r_B_imu
+            v_imu_prev = prev[7:10] + _cross(prev[10:13], r_imu_prev)
             a_imu = (v_imu - v_imu_prev) / self.dt_s
         else:
             a_tl = np.zeros(3)

@@ -82,9 +82,10 @@ def test_sensor_noise_does_not_touch_the_physics(realistic_pair):
 
 
 def test_a_rollover_ends_the_run_cleanly(monkeypatch):
-    # a monitor that calls 0.004 rad a rollover: the lane change reaches it within a second
+    # a monitor that calls 0.004 rad a rollover: the spiral (1 s lead-in, then A_y rising) reaches it
+    # within 2.5 s (trailer roll gain ~0.5 rad/g)
     monkeypatch.setattr(run_mod, "TruthMonitor", functools.partial(TruthMonitor, rollover_roll_rad=0.004))
-    r = simulate(RunConfig(**{**SHORT, "duration_s": 2.5}, manoeuvre_params={"start_s": 0.0}, estimators=()))
+    r = simulate(RunConfig(**{**SHORT, "manoeuvre": "spiral", "duration_s": 2.5}, estimators=()))
     s = r.summary
     assert s["rolled_over"] is True and s["rollover_unit"] in ("tractor", "trailer")
     t_end = r.timeseries["time_s"].iloc[-1]
