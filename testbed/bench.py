@@ -8,9 +8,9 @@ same moment. What is measured, and how:
   A = a block of bare ``p.stepSimulation`` calls from that state (same model, same contacts, nothing
   else), B = a block of ``Simulator.step`` from the same state, C = a whole ``simulate()`` run
   (everything a run does per step: tyres, springs, driveline, driver, sensors, truth, recording,
-  estimators, set-up) divided by its physics steps. Costs are the process's CPU time
-  (``time.process_time``: the machine is shared, and a process waiting for a core is not charged);
-  wall times are kept in the details. Medians over the repeats. Measured for the default tyre
+  estimators, set-up) divided by its physics steps. Costs are the measuring thread's CPU time
+  (``time.thread_time``: the machine is shared, and a thread waiting for a core is not charged; see
+  ``_Clock`` for why not the process's); wall times are kept in the details. Medians over the repeats. Measured for the default tyre
   contact model of ``testbed.run.simulate`` (the figures with targets) and for every other
   ``testbed.sim.CONTACT_MODELS`` entry (``[model]`` rows).
 - **Real-time factor** (``realtime_run``): a 15 s double lane change at 1 kHz (plus its settling, which
@@ -210,13 +210,21 @@ def _median(xs) -> float:
 
 
 class _Clock:
-    """CPU time of this process (every thread: a BLAS call may use helper threads) and wall time."""
+    """CPU time of the calling thread, wall time, and CPU time of the whole process, started together.
+
+    ``stop()`` returns (thread CPU, wall) and sets ``process`` (process CPU). The thread's CPU time is
+    the cost of the code measured: OpenBLAS's helper threads keep spinning for a while after a BLAS
+    call (measured here: a bare ``stepSimulation`` right after the EKF was charged 255 µs of process
+    CPU for 139 µs of its own thread), which ``process_time`` would put on whatever runs next."""
 
     def __init__(self) -> None:
-        self.cpu0, self.wall0 = time.process_time(), time.perf_counter()
+        self.cpu0, self.wall0, self.proc0 = time.thread_time(), time.perf_counter(), time.process_time()
+        self.process = math.nan
 
     def stop(self) -> tuple[float, float]:
-        return time.process_time() - self.cpu0, time.perf_counter() - self.wall0
+        cpu, wall = time.thread_time() - self.cpu0, time.perf_counter() - self.wall0
+        self.process = time.process_time() - self.proc0
+        return cpu, wall
 
 
 # --------------------------------------------------------------------------------------------------
@@ -377,9 +385,10 @@ def simulate_for_bench(config):
     the run's JSON)."""
     from .run import simulate
 
-    c0, w0 = time.process_time(), time.perf_counter()
+    clk = _Clock()
     result = simulate(config)
-    bench = {"sim_cpu_s": time.process_time() - c0, "sim_wall_s": time.perf_counter() - w0,
+    cpu, wall = clk.stop()
+    bench = {"sim_cpu_s": cpu, "sim_wall_s": wall, "sim_process_cpu_s": clk.process,
              "physics_steps": _physics_steps(result), "dt_s": config.dt_s}
     bench["peak_rss_bytes"] = peak_rss_bytes()
     # execute_run copies the summary shallowly before writing the log: the log's times, added to
@@ -393,12 +402,12 @@ def write_log_for_bench(result, vehicle, stream) -> None:
     worker's peak memory after it to ``summary["bench"]`` (``simulate_for_bench``)."""
     from .mcap_log import write_run_log
 
-    c0, w0 = time.process_time(), time.perf_counter()
+    clk = _Clock()
     write_run_log(result, vehicle, stream)
+    cpu, wall = clk.stop()
     bench = result.summary.get("bench")
     if isinstance(bench, dict):
-        bench.update(log_cpu_s=time.process_time() - c0, log_wall_s=time.perf_counter() - w0,
-                     peak_rss_bytes=peak_rss_bytes())
+        bench.update(log_cpu_s=cpu, log_wall_s=wall, log_process_cpu_s=clk.process, peak_rss_bytes=peak_rss_bytes())
 
 
 def _realtime_worker(task: dict) -> dict[str, Any]:
@@ -406,11 +415,12 @@ def _realtime_worker(task: dict) -> dict[str, Any]:
     simulate and log figures of its ``summary["bench"]`` and this process's peak memory at the end."""
     from .campaign import execute_run
 
-    c0, w0 = time.process_time(), time.perf_counter()
+    clk = _Clock()
     doc = execute_run(task)
-    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    cpu, wall = clk.stop()
     summary = doc.get("summary") or {}
-    return {**summary.get("bench", {}), "run_cpu_s": cpu, "run_wall_s": wall, "status": doc.get("status"),
+    return {**summary.get("bench", {}), "run_cpu_s": cpu, "run_wall_s": wall, "run_process_cpu_s": clk.process,
+            "status": doc.get("status"),
             "error": doc.get("error"), "run_id": doc.get("run_id"),
             "rolled_over": bool(doc.get("rolled_over", False)),
             "rollover_time_s": summary.get("rollover_time_s"),
@@ -463,7 +473,9 @@ def realtime_run(sizes: BenchSizes, out_dir: str | os.PathLike) -> dict[str, Any
 def estimator_costs(samples, *, estimator_rate_hz: float = 10.0, repeats: int = 5,
                     names=None) -> dict[str, dict[str, float]]:
     """CPU seconds per sample of each estimator (default: every built-in) over ``samples`` (a
-    ``RunResult.samples`` table), built as ``testbed.run`` builds it; median of ``repeats`` passes."""
+    ``RunResult.samples`` table), built as ``testbed.run`` builds it; median of ``repeats`` passes.
+    ``cpu_s_per_sample`` is the process's CPU time (BLAS helper threads included: what the machine
+    pays), ``thread_cpu_s_per_sample`` the calling thread's."""
     from estimators.base import registry, resolve_estimator
     from estimators.nominal import NominalParams
 
@@ -474,15 +486,17 @@ def estimator_costs(samples, *, estimator_rate_hz: float = 10.0, repeats: int = 
     for name in (sorted(registry()) if names is None else list(names)):
         cls = resolve_estimator(name)
         est = cls(NominalParams(), dt_s=1.0 / estimator_rate_hz)
-        per = []
+        per, per_thread = [], []
         for _ in range(repeats):
             est.reset()
             clk = _Clock()
             for rec in records:
                 est.step(rec)
             cpu, _wall = clk.stop()
-            per.append(cpu / len(records))
-        out[name] = {"cpu_s_per_sample": _median(per), "samples": len(records), "repeats": repeats}
+            per.append(clk.process / len(records))
+            per_thread.append(cpu / len(records))
+        out[name] = {"cpu_s_per_sample": _median(per), "thread_cpu_s_per_sample": _median(per_thread),
+                     "samples": len(records), "repeats": repeats}
     return out
 
 
@@ -732,6 +746,8 @@ def _machine() -> dict[str, Any]:
         info["numpy"] = metadata.version("numpy")
     except Exception:
         pass
+    info["blas_threads_env"] = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                                "MKL_NUM_THREADS")}
     try:
         info["loadavg_start"] = list(os.getloadavg())
     except OSError:
@@ -833,7 +849,9 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
     ]
     for name, e in ec.items():
         figs.append(Figure(f"estimator_us_per_sample.{name}", f"estimator {name}, per sample",
-                           1e6 * e["cpu_s_per_sample"], "us", note=f"CPU time; {e['samples']} samples"))
+                           1e6 * e["cpu_s_per_sample"], "us",
+                           note=f"process CPU (main thread {1e6 * e['thread_cpu_s_per_sample']:.0f} us); "
+                                f"{e['samples']} samples"))
     figs += [
         Figure("campaign_runs_per_min_1w", "campaign throughput, 1 worker", camp["w1"]["runs_per_min"], "runs/min",
                note=f"{camp['runs']} runs of {camp['duration_s']:g} s"),
@@ -898,11 +916,15 @@ def format_table(result: BenchResult) -> str:
         load = f"; load average {m['loadavg_start'][0]:.2f} at start"
         if "loadavg_end" in m:
             load += f", {m['loadavg_end'][0]:.2f} at end"
+    blas = m.get("blas_threads_env", {}).get("OPENBLAS_NUM_THREADS") or "unset (one per core)"
     lines.append("")
-    lines.append(f"{m.get('cpu_count')} CPUs, Python {m.get('python')}, pybullet {m.get('pybullet', '?')}{load}"
+    lines.append(f"{m.get('cpu_count')} CPUs, Python {m.get('python')}, pybullet {m.get('pybullet', '?')}, "
+                 f"OPENBLAS_NUM_THREADS {blas}{load}"
                  + ("; QUICK sizes: figures are not representative" if result.quick else ""))
-    lines.append("CPU time = time.process_time of the measuring process; EXTRAPOLATED = computed from measured "
+    lines.append("CPU time = time.thread_time of the measuring thread (estimators: of the process); EXTRAPOLATED = computed from measured "
                  "per-run costs (testbed.bench.extrapolate_paper), not run.")
+    for w in result.details.get("warnings", []):
+        lines.append(f"warning: {w}")
     return "\n".join(lines)
 
 
