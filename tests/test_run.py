@@ -82,15 +82,15 @@ def test_sensor_noise_does_not_touch_the_physics(realistic_pair):
 
 
 def test_a_rollover_ends_the_run_cleanly(monkeypatch):
-    # a monitor that calls 0.004 rad a rollover: the spiral (1 s lead-in, then A_y rising) reaches it
-    # within 2.5 s (trailer roll gain ~0.5 rad/g)
-    monkeypatch.setattr(run_mod, "TruthMonitor", functools.partial(TruthMonitor, rollover_roll_rad=0.004))
-    r = simulate(RunConfig(**{**SHORT, "manoeuvre": "spiral", "duration_s": 2.5}, estimators=()))
+    # a monitor that calls 0.002 rad a rollover: the spiral (1 s lead-in, then A_y rising) reaches it
+    # at about 2.3 s (measured: 0.0035 rad at 2.5 s)
+    monkeypatch.setattr(run_mod, "TruthMonitor", functools.partial(TruthMonitor, rollover_roll_rad=0.002))
+    r = simulate(RunConfig(**{**SHORT, "manoeuvre": "spiral", "duration_s": 3.0}, estimators=()))
     s = r.summary
     assert s["rolled_over"] is True and s["rollover_unit"] in ("tractor", "trailer")
     t_end = r.timeseries["time_s"].iloc[-1]
-    assert s["rollover_time_s"] == t_end < 2.5
-    assert abs(r.timeseries[f"roll_{s['rollover_unit']}_rad"].iloc[-1]) > 0.004
+    assert s["rollover_time_s"] == t_end < 3.0
+    assert abs(r.timeseries[f"roll_{s['rollover_unit']}_rad"].iloc[-1]) > 0.002
     assert [e.kind for e in r.events][-1] == "rollover"
     assert len(r.poses) == len(r.timeseries)
 
