@@ -40,7 +40,8 @@ from .sensors import SensorModel
 from .sim import DRAWN_LINKS, SimState, Simulator, sensor_input
 from .truth import TruthMonitor, static_wheel_loads_n
 
-__all__ = ["CONTROL_RATE_HZ", "TIMESERIES_COLUMNS", "POSE_FIELDS", "simulate", "summary_json", "cli_simulate"]
+__all__ = ["CONTROL_RATE_HZ", "TIMESERIES_COLUMNS", "POSE_FIELDS", "DRAWN_LINKS", "simulate", "summary_json",
+           "cli_simulate"]
 
 CONTROL_RATE_HZ = 100.0
 """Rate of the driver and the speed controller (Hz); fixed in time, so halving ``dt_s`` does not

@@ -51,10 +51,9 @@ from __future__ import annotations
 
 import math
 import os
-from itertools import chain
 import tempfile
-from dataclasses import dataclass, field
-from typing import Mapping
+from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 import pybullet as p

@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from testbed.params import G_MPS2, LOADINGS, WHEEL_NAMES, default_vehicle
+from testbed.params import LOADINGS, WHEEL_NAMES, default_vehicle
 from testbed.truth import static_axle_loads_n
 from testbed.urdf_gen import (AXLE_LINKS, BOGIE_JOINTS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SMALL_LINK_MASS_KG,
                               SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK, TRAILER_LINK, WHEEL_LINKS, MassProps,
