@@ -91,7 +91,7 @@ STEADY_LOADINGS_QUICK = ("full",)
 STEADY_LOADINGS_FULL = ("full", "upward")
 STEADY_FRACTIONS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 DLC_SPEED_KMH = 80.0
-DLC_PARAMS: Mapping[str, float] = {"length_scale": 3.0}
+DLC_PARAMS: Mapping[str, float] = {"length_scale": 3.0, "peak_ay_g": 0.0, "start_s": 2.0}
 """ISO 3888-1 stretched 3x: at 80 km/h the full-load trailer reaches |LLT_B| ~ 0.88 without lift
 (the standard lengths, or 1.5-2x, lift the trailer wheels at 80 km/h; lift makes the step comparison
 a test of when a wheel leaves the ground, not of the integration)."""
