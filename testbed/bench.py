@@ -10,20 +10,20 @@ same moment. What is measured, and how:
   (everything a run does per step: tyres, springs, driveline, driver, sensors, truth, recording,
   estimators, set-up) divided by its physics steps. Costs are the measuring thread's CPU time
   (``time.thread_time``: the machine is shared, and a thread waiting for a core is not charged; see
-  ``_Clock`` for why not the process's); wall times are kept in the details. Medians over the repeats. Measured for the default tyre
-  contact model of ``testbed.run.simulate`` (the figures with targets) and for every other
-  ``testbed.sim.CONTACT_MODELS`` entry (``[model]`` rows).
-- **Real-time factor** (``realtime_run``): a 15 s double lane change at 1 kHz (plus its settling, which
-  is simulated too) in a fresh worker process of its own (one core), then its MCAP log written to
-  memory: simulated time / wall time, and the log's share of simulate + log. The same worker reports
-  its peak resident memory (``RUSAGE_SELF``).
-- **Estimators** (``estimator_costs``): every built-in estimator over that run's estimator samples,
-  ``step`` per sample.
+  ``_Clock`` for why not the process's); wall times are kept in the details. Medians over the
+  repeats. Measured for ``simulate``'s default tyre contact model (the figures with targets) and for
+  every other ``testbed.sim.CONTACT_MODELS`` entry (the ``[model]`` rows).
+- **Real-time factor** (``realtime_run``): one campaign task (``testbed.campaign.execute_run``:
+  simulate, metrics, MCAP log, CSV, JSON) of a paper-length run, a 15 s double lane change at 1 kHz
+  after 2 s of settling, in a fresh worker process of its own (one core): simulated time over
+  simulate's wall time; the log's share of the task; the worker's peak memory (``peak_rss_bytes``).
+- **Estimators** (``estimator_costs``): every built-in estimator over that run's samples (read back
+  from its log), ``step`` per sample.
 - **Campaign** (``campaign_throughput``): a small campaign built in memory (``parse_campaign``), run
-  with 1 and with 2 local workers into temporary folders (no report), runs per minute and the parallel
-  efficiency T₁ / (2 T₂); the report is timed on its own afterwards. Peak worker memory from
-  ``RUSAGE_CHILDREN`` after the pools are gone.
-- **Replay** (``replay``): the 1-worker campaign's logs with their own estimators, runs per second.
+  with 1 and with 2 local workers into temporary folders (no report): runs per minute and the parallel
+  efficiency T₁ / (2 T₂); then the report alone. Each worker's peak memory travels in its run's JSON.
+- **Replay** (``replay_rate``): the 1-worker campaign's logs, and the paper-length log, with their own
+  estimators.
 - **Paper campaign** (``extrapolate_paper``): 88 runs of 15 s are NOT run; their wall time with 2
   workers and the replay time are extrapolated from the measured per-run costs (see the function).
 
@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import cProfile
-import io
 import json
 import math
 import multiprocessing
@@ -47,7 +46,7 @@ import statistics
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Callable
 
@@ -98,8 +97,8 @@ class BenchSizes:
     """How much of each measurement to take. ``FULL`` for the figures, ``QUICK`` for the smoke test.
 
     Durations in simulated seconds; ``*_steps`` in physics steps. The vehicle is ``loading`` at
-    ``speed_kmh`` (60 km/h: the full-load double lane change stays upright for its 15 s at 60 km/h,
-    and rolls over at 80, which would shorten the run).
+    ``speed_kmh``: 60 km/h, inside the paper's 40–100 km/h, where the full-load double lane change
+    stays upright for its 15 s (a rollover would shorten the run: ``run_bench`` warns if one happens).
     """
 
     loading: str = "full"
@@ -778,9 +777,9 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
         default_contact, contacts = _contact_models()
         by_contact = {}
         for model in contacts:
-            by_contact[model] = stage(f"step_costs[{model}]", f"step costs{'' if model is None else f' (contact={model})'}:"
-                                      f" bare stepSimulation / Simulator.step / simulate(), interleaved ...",
-                                      step_costs, sizes, model)
+            label = "" if model is None else f" (contact={model})"
+            by_contact[model] = stage(f"step_costs[{model}]", f"step costs{label}: bare stepSimulation / "
+                                      f"Simulator.step / simulate(), interleaved ...", step_costs, sizes, model)
         sc = by_contact[default_contact]
         rt = stage("realtime", "real-time factor: a paper-length campaign task in a worker of its own ...",
                    realtime_run, sizes, wd / "realtime")
@@ -808,7 +807,8 @@ def run_bench(sizes: BenchSizes = FULL, *, work_dir: str | os.PathLike | None = 
         if len({cs["saved"], *cs["after_restore"], *cs["after_bare"], *cs["after_step"]}) > 1:
             warnings.append(f"contact={model}: contact counts differ between the bare and the full blocks: {cs}")
     details.update({"contact_default": default_contact, "step_costs": sc,
-                    "step_costs_other_contact": {m: v for m, v in by_contact.items() if m != default_contact}, "realtime": rt, "estimators": ec, "campaign": camp, "replay": rp,
+                    "step_costs_other_contact": {m: v for m, v in by_contact.items() if m != default_contact},
+                    "realtime": rt, "estimators": ec, "campaign": camp, "replay": rp,
                     "replay_paper_length_log": rp_long, "paper_extrapolation": ex,
                     "profile_scale": {k: v for k, v in prof.items() if k != "top"}, "pybullet_call_us": calls,
                     "stages_s": stages, "bench_wall_s": time.perf_counter() - t_start, "warnings": warnings})
@@ -921,8 +921,8 @@ def format_table(result: BenchResult) -> str:
     lines.append(f"{m.get('cpu_count')} CPUs, Python {m.get('python')}, pybullet {m.get('pybullet', '?')}, "
                  f"OPENBLAS_NUM_THREADS {blas}{load}"
                  + ("; QUICK sizes: figures are not representative" if result.quick else ""))
-    lines.append("CPU time = time.thread_time of the measuring thread (estimators: of the process); EXTRAPOLATED = computed from measured "
-                 "per-run costs (testbed.bench.extrapolate_paper), not run.")
+    lines.append("CPU time = time.thread_time of the measuring thread (estimators: of the process); "
+                 "EXTRAPOLATED = computed from measured per-run costs (testbed.bench.extrapolate_paper), not run.")
     for w in result.details.get("warnings", []):
         lines.append(f"warning: {w}")
     return "\n".join(lines)
@@ -935,7 +935,8 @@ def format_profile(result: BenchResult, top: int = 15) -> str:
              f"{scale.get('unprofiled_us_per_step', float('nan')):.0f} us CPU per step",
              f"{'own us':>8} {'cum us':>8} {'calls':>6}  function"]
     for r in result.profile[:top]:
-        lines.append(f"{r['own_us_per_step']:8.1f} {r['cum_us_per_step']:8.1f} {r['calls_per_step']:6.2f}  {r['function']}")
+        lines.append(f"{r['own_us_per_step']:8.1f} {r['cum_us_per_step']:8.1f} {r['calls_per_step']:6.2f}  "
+                     f"{r['function']}")
     calls = result.details.get("pybullet_call_us", {})
     if calls:
         lines.append("")

@@ -22,7 +22,8 @@ from testbed.cli import main
 FIGURE_KEYS = (
     "bare_step_us", "sim_step_us", "loop_step_us", "step_ratio", "loop_ratio", "rtf_wall", "rtf_cpu",
     "mcap_share", "campaign_runs_per_min_1w", "campaign_runs_per_min_2w", "parallel_efficiency", "report_s",
-    "paper_campaign_wall_s", "paper_campaign_wall_from_cpu_s", "replay_runs_per_s", "replay_paper_run_s", "paper_replay_s", "worker_peak_rss_mb",
+    "paper_campaign_wall_s", "paper_campaign_wall_from_cpu_s", "replay_runs_per_s", "replay_paper_run_s",
+    "paper_replay_s", "worker_peak_rss_mb",
 )
 
 
@@ -109,7 +110,8 @@ def test_figure_met_and_validation():
 
 
 @pytest.mark.parametrize("kw, field", [({"step_repeats": 0}, "step_repeats"), ({"dt_s": -1.0}, "dt_s"),
-                                       ({"loading": "heavy"}, "loading"), ({"campaign_loadings": ()}, "campaign_loadings")])
+                                       ({"loading": "heavy"}, "loading"),
+                                       ({"campaign_loadings": ()}, "campaign_loadings")])
 def test_bad_sizes_name_the_field(kw, field):
     with pytest.raises(ValueError, match=field):
         BenchSizes(**kw)
