@@ -268,22 +268,32 @@ def _finding_llt_a_dlc(view, est) -> Finding:
 def _finding_position_vs_mass(view, est) -> Finding:
     b = _pivot(_values(view, est, "llt_b", "rms"))
     results = []
+    n_in_plane = [0, 0]     # the same test without the lateral offsets (leftward, rightward): pass, cases
+
+    def dev(man, spd, ref, loads):
+        return [abs(b[man, l, spd] - ref) for l in loads if math.isfinite(b.get((man, l, spd), math.nan))]
+
     for (man, spd) in sorted({(m, s) for m, _, s in b}):
         ref = b.get((man, REFERENCE_LOADING, spd), math.nan)
         if not math.isfinite(ref):
             continue
-        dp = [abs(b[man, l, spd] - ref) for l in POSITION_LOADINGS if math.isfinite(b.get((man, l, spd), math.nan))]
-        dm = [abs(b[man, l, spd] - ref) for l in MASS_LOADINGS if math.isfinite(b.get((man, l, spd), math.nan))]
+        dp, dm = dev(man, spd, ref, POSITION_LOADINGS), dev(man, spd, ref, MASS_LOADINGS)
         if len(dp) < 2 or len(dm) < 2:
             continue
         sp, sm = float(np.mean(dp)), float(np.mean(dm))
         results.append((f"{man} {spd:g} km/h: mean |d r.m.s. LLT_B| from full load, position {sp:.4f} "
                         f"({len(dp)} loadings) vs mass {sm:.4f} ({len(dm)})", sp > sm))
+        di = dev(man, spd, ref, [l for l in POSITION_LOADINGS if l not in ("leftward", "rightward")])
+        if len(di) >= 2:
+            n_in_plane[0] += float(np.mean(di)) > sm
+            n_in_plane[1] += 1
     return _finding(
         "llt_b_position_vs_mass", "LLT_B: more sensitive to the load position than to the load mass.",
         "Per manoeuvre x speed: the mean |r.m.s.(LLT_B) - r.m.s.(LLT_B at full load)| over the six position "
         "loadings (forward, backward, upward, downward, leftward, rightward) exceeds that over the four mass "
-        "loadings (three_quarter, half, quarter, empty).", results)
+        "loadings (three_quarter, half, quarter, empty).", results,
+        {"cases_pass_without_lateral_offsets": f"{n_in_plane[0]}/{n_in_plane[1]}"},
+        "Supporting number: the same test with forward, backward, upward, downward only.")
 
 
 def _finding_llt_b_speed(view, est) -> Finding:

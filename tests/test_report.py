@@ -81,6 +81,7 @@ def test_verdicts_on_designed_table():
     assert f["llt_a_dlc_speed_payload"].verdict == "reproduced"
     assert f["llt_a_dlc_speed_payload"].n_cases == 11 + 4           # loadings (speed part) + speeds (payload)
     assert f["llt_b_position_vs_mass"].verdict == "reproduced"
+    assert f["llt_b_position_vs_mass"].numbers["cases_pass_without_lateral_offsets"] == "8/8"
     assert f["llt_b_worse_with_speed"].verdict == "reproduced"
     assert f["llt_b_worse_with_speed"].numbers["median_rho"] == pytest.approx(1.0)
     assert f["llt_b_90_band"].verdict == "reproduced"
