@@ -40,7 +40,7 @@ def llt_gate(request):
                 source = {"logs": str(logs)}
             else:
                 raise regress.GateError("give exactly one of campaign= or logs=")
-            b = regress.make_baseline(metrics, runs, sorted(metrics["estimator"].unique()), source=source)
+            b = regress.make_baseline(metrics, runs, sorted(set(metrics["estimator"].unique()) - {regress.TRUTH}), source=source)
             regress.save_baseline(b, baseline)
             return regress.compare(b, metrics, runs)
         return regress.gate(baseline, campaign=campaign, logs=logs, estimators=estimators, workers=workers)

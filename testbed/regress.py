@@ -48,6 +48,8 @@ __all__ = [
 BASELINE_FORMAT = "llt-testbed-baseline/1"
 
 KEY = ["run_id", "estimator", "signal", "metric"]
+TRUTH = "truth"
+"""The metrics table's pseudo-estimator for ground-truth facts (max |LLT|, lift time): not an estimator."""
 
 # Per-metric policy: which direction is better, and the tolerance within which a change is noise.
 # tol = max(abs, rel * |baseline|). The absolute floors are well above the run-to-run spread of a
@@ -265,6 +267,18 @@ def compare(baseline: Baseline, metrics: pd.DataFrame, runs: Iterable[Mapping[st
         if name in baseline.versions and now_versions.get(name) != baseline.versions[name]:
             warnings.append(f"{name} {now_versions.get(name)} differs from the baseline's {baseline.versions[name]}")
 
+    # Rows of the pseudo-estimator "truth" (ground-truth facts of each run) are not gated: they say
+    # whether the simulator changed, which makes the comparison meaningless rather than worse.
+    truth_now = metrics[metrics["estimator"] == TRUTH]
+    truth_base = baseline.metrics[baseline.metrics["estimator"] == TRUTH]
+    if not truth_base.empty and not truth_now.empty:
+        t = truth_base.merge(truth_now, on=KEY, suffixes=("_b", "_n"))
+        diff = (t["value_b"] - t["value_n"]).abs()
+        both_nan = t["value_b"].isna() & t["value_n"].isna()
+        if ((diff > 1e-3) | (t["value_b"].isna() != t["value_n"].isna())).any() and not both_nan.all():
+            warnings.append("the ground truth differs from the baseline's (the simulator changed): "
+                            "estimator changes and physics changes are mixed; re-baseline with --update")
+    metrics = metrics[metrics["estimator"] != TRUTH]
     evaluated = set(metrics["estimator"].unique())
     base = baseline.metrics[baseline.metrics["estimator"].isin(evaluated)]
     merged = base.merge(metrics[KEY + ["value"]], on=KEY, how="outer", suffixes=("_base", "_now"),
@@ -433,7 +447,7 @@ def cli_regress(args) -> int:
         else:
             metrics, runs = evaluate_logs(args.logs, ests)
             source = {"logs": str(args.logs)}
-        est_names = sorted(metrics["estimator"].unique())
+        est_names = sorted(set(metrics["estimator"].unique()) - {TRUTH})
         old_tol = None
         if Path(args.baseline).is_file():
             try:
