@@ -60,7 +60,7 @@ import pybullet as p
 
 from .params import G_MPS2, WHEEL_NAMES, VehicleParams
 from .suspension import fifth_wheel_roll_torque_nm, open_differential_torques_nm, roll_spring_torque_nm
-from .truth import llt_units
+from .truth import UNIT_WHEELS
 from .tyre import rolling_resistance_torque_nm, tyre_forces
 from .urdf_gen import (AXLE_LINKS, BOGIE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
                        TRAILER_LINK, WHEEL_LINKS, build_model, imu_position_V_m, urdf_xml)
@@ -183,6 +183,27 @@ def slips(omega_radps, vx_mps, vy_mps, rolling_radius_m, v_min_mps: float = SLIP
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _sides(unit: str) -> tuple[list[int], list[int]]:
+    """(right, left) wheel slots of a unit's LLT, in ``testbed.truth``'s axle order."""
+    ws = UNIT_WHEELS[unit]
+    return ([WHEEL_NAMES.index(w) for w in ws if w.endswith("_r")], [WHEEL_NAMES.index(w) for w in ws if w.endswith("_l")])
+
+
+_A_R, _A_L = _sides("tractor")
+_B_R, _B_L = _sides("trailer")
+
+
+def _llt_ab(fz: list) -> tuple[float, float]:
+    """``testbed.truth.llt_units`` in scalar maths (same sums in the same order; nan if a unit is airborne)."""
+    out = []
+    for right, left in ((_A_R, _A_L), (_B_R, _B_L)):
+        r = fz[right[0]] + fz[right[1]]
+        lft = fz[left[0]] + fz[left[1]]
+        tot = r + lft
+        out.append((r - lft) / tot if tot > 0 else math.nan)
+    return out[0], out[1]
 
 
 def _ro(a) -> np.ndarray:
@@ -419,6 +440,7 @@ class Simulator:
         self._query_joints = self._spin + self._roll + [self._fw_roll]
         self._torque_joints = self._query_joints
         self._query_links = self._wheel_links + [self._trailer]
+        self._state_joints = self._spin + self._roll + [self._fw_roll] + self._steer
         n_links = p.getNumJoints(b, physicsClientId=c)
         self._link_slot = np.full(n_links + 1, -1, dtype=int)       # link index (+1 for the base) -> wheel
         for i, lk in enumerate(self._wheel_links):
@@ -503,7 +525,8 @@ class Simulator:
         self._send_steer(0.0)
         self._fx = np.zeros(10)
         self._fy = np.zeros(10)
-        self._trailer_prev: np.ndarray | None = None    # trailer COM (pos, quat, v, omega) before the last step
+        self._trailer_prev: tuple | None = None    # trailer COM (pos, quat, v, omega) before the last step
+        self._scalar_constants()
 
     def _set_dyn(self, body: int, link: int, **kw) -> None:
         """One ``changeDynamics`` property per call (pybullet-facts: combined calls drop settings)."""
@@ -600,143 +623,214 @@ class Simulator:
                                         physicsClientId=self.client)
             self._steer_sent = (dl, dr)
 
+    def _scalar_constants(self) -> None:
+        """Per-wheel constants of the scalar hot path (``step``), built once from the parameters."""
+        from . import tyre as _ty
+        v = self.vehicle
+        axle_of = {w: a for a in v.axles for w in a.wheel_names}
+        self._wl = [int(x) for x in self._wheel_links]
+        self._slot_of_link = {lk: i for i, lk in enumerate(self._wl)}
+        self._re_l = self._r_e.tolist()
+        consts = []
+        for i, w in enumerate(WHEEL_NAMES):
+            t = axle_of[w].tyre
+            k = _ty._constants(t)
+            # (F_z/F_z0 per set load, μ_a, μ_b, μ_min, Kx_a, Kx_b, Kx_min, Ky_a, Ky_b, Ky_min, x_peak_x, x_peak_y,
+            #  C_x, C_y, E_x, E_y, −f_r, r_0 of the rolling resistance)
+            consts.append((k[0] / float(self._n_tyres[i]),) + k[1:] + (
+                t.shape_factor_x, t.shape_factor_y, _ty.CURVATURE_FACTOR_X, _ty.CURVATURE_FACTOR_Y,
+                -t.rolling_resistance, t.rolling_radius_m))
+        self._tyre_consts = consts
+        self._is_drive = [i in set(self._drive_slots.tolist()) for i in range(10)]
+        self._n_drive = len(self._drive_slots)
+        self._reaction_row = [int(np.argmax(self._reaction_map[:, i])) for i in range(10)]
+        self._k_roll_l, self._c_roll_l = self._k_roll.tolist(), self._c_roll.tolist()
+        fw = v.fifth_wheel
+        self._fw_consts = (fw.roll_stiffness_nm_per_rad, fw.roll_lash_rad, fw.roll_damping_nms_per_rad)
+        self._tan_alpha_max = math.tan(1.5)            # tyre_forces clips α to ±1.5 rad
+        # spring contact: per wheel ((offset along the spin axis, r_0, k, c) per collider sphere)
+        self._spheres = [tuple((float(self._sph_off[i, j]), float(self._sph_r[i, 0]), float(self._sph_k[i, 0]),
+                                float(self._sph_c[i, 0])) for j in range(2) if self._sph_mask[i, j])
+                         for i in range(10)]
+
+    def _contact_sums(self):
+        """Per wheel (Σ F_n, Σ F_n x, Σ F_n y) over the vehicle-ground contact points of the last step
+        (lists of 10; F_n is field 9 of a contact point, its position on the road field 6)."""
+        cps = p.getContactPoints(bodyA=self.body, bodyB=self.ground, physicsClientId=self.client)
+        fz, mx, my = [0.0] * 10, [0.0] * 10, [0.0] * 10
+        slot = self._slot_of_link
+        for cp in cps:
+            i = slot.get(cp[3])
+            if i is None:
+                bad = sorted({c[3] for c in cps if c[3] not in slot})
+                raise SimulationError(f"links other than the wheels touch the ground: link indices {bad}")
+            f, q = cp[9], cp[6]
+            fz[i] += f
+            mx[i] += f * q[0]
+            my[i] += f * q[1]
+        return fz, mx, my
+
     def _contacts(self, pos: np.ndarray, vel: np.ndarray):
         """(fz (10,), contact point x (10,), y (10,)) from the vehicle-ground contacts of the last step.
 
         F_z sums field 9 (normal force) over every contact point of a wheel link; the contact point is
         the centre of pressure of those points (on the road, z = 0), moved with the hub over the step
         since the contacts were found (collision detection runs before the step's integration)."""
-        cps = p.getContactPoints(bodyA=self.body, bodyB=self.ground, physicsClientId=self.client)
-        if not cps:
-            return np.zeros(10), pos[:, 0].copy(), pos[:, 1].copy()
-        a = np.array([(cp[3], cp[6][0], cp[6][1], cp[9]) for cp in cps])
-        slot = self._link_slot[a[:, 0].astype(np.intp) + 1]
-        if slot.min() < 0:
-            bad = sorted({int(x) for x in a[slot < 0, 0]})
-            raise SimulationError(f"links other than the wheels touch the ground: link indices {bad}")
-        f = a[:, 3]
-        fz = np.bincount(slot, weights=f, minlength=10)
-        ok = fz > 0
-        safe = np.where(ok, fz, 1.0)
-        cx = np.where(ok, np.bincount(slot, weights=f * a[:, 1], minlength=10) / safe + vel[:, 0] * self.dt_s, pos[:, 0])
-        cy = np.where(ok, np.bincount(slot, weights=f * a[:, 2], minlength=10) / safe + vel[:, 1] * self.dt_s, pos[:, 1])
-        return fz, cx, cy
-
-    def _spring_contacts(self, pos, vel, omg, yx, yy, yz):
-        """(fz (10,), contact point x, y (10,)) of the explicit tyre springs (``CONTACT_MODELS``)."""
-        off, m = self._sph_off, self._sph_mask
-        zc = pos[:, 2:3] + off * yz[:, None]                                  # sphere centre heights
-        # vertical velocity of each sphere centre: v_hub + ω × (off y_w); the spin adds nothing (ω ∥ y_w)
-        vz = vel[:, 2:3] + off * (omg[:, 0:1] * yy[:, None] - omg[:, 1:2] * yx[:, None])
-        delta = self._sph_r - zc
-        f = np.where(m & (delta > 0.0), np.maximum(self._sph_k * delta - self._sph_c * vz, 0.0), 0.0)
-        fz = f.sum(axis=1)
-        ok = fz > 0.0
-        safe = np.where(ok, fz, 1.0)
-        cx = pos[:, 0] + (f * off).sum(axis=1) / safe * yx
-        cy = pos[:, 1] + (f * off).sum(axis=1) / safe * yy
-        return fz, cx, cy
+        fz, mx, my = self._contact_sums()
+        dt = self.dt_s
+        cx = [mx[i] / fz[i] + float(vel[i, 0]) * dt if fz[i] > 0 else float(pos[i, 0]) for i in range(10)]
+        cy = [my[i] / fz[i] + float(vel[i, 1]) * dt if fz[i] > 0 else float(pos[i, 1]) for i in range(10)]
+        return np.array(fz), np.array(cx), np.array(cy)
 
     def step(self, steer_rad: float = 0.0, drive_torque_total_nm: float = 0.0) -> None:
         """Advance one physics step with the driver's bicycle steer angle (rad, + left) and the total
-        drive torque at the wheels (N m), both held over the step."""
+        drive torque at the wheels (N m), both held over the step.
+
+        Scalar Python on PyBullet's tuples, wheel by wheel (numpy's per-call overhead on 10-element
+        arrays cost more than the maths); the equations, their order and every constant are those of
+        ``testbed.tyre.tyre_forces``, ``rolling_resistance_torque_nm``, ``slips`` and
+        ``testbed.suspension`` (``tests/test_sim.py`` pins the equality)."""
         c, b, dt = self.client, self.body, self.dt_s
         steer_rad = float(steer_rad)
         drive = float(drive_torque_total_nm)
         if not (math.isfinite(steer_rad) and math.isfinite(drive)):
             raise ValueError(f"steer_rad and drive_torque_total_nm must be finite, got {steer_rad!r}, {drive!r}")
-        # 1. batched queries: joint (angle, rate); link COM pos, orn, v, omega (13 numbers per link)
+        # 1. batched queries: joint (angle, rate); link COM pos, orn, v, omega
         js = p.getJointStates(b, self._query_joints, physicsClientId=c)
         ls = p.getLinkStates(b, self._query_links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
-        q = np.array([s[0] for s in js])
-        qd = np.array([s[1] for s in js])
-        lk = np.fromiter(chain.from_iterable(s[0] + s[1] + s[6] + s[7] for s in ls), float, 13 * len(ls))
-        if not (np.isfinite(lk).all() and np.isfinite(qd).all()):
-            raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
-        lk = lk.reshape(-1, 13)
-        self._trailer_prev = lk[10]                       # for the one-step accelerations in state()
-        lk = lk[:10]
-        pos, vel, omg = lk[:, 0:3], lk[:, 7:10], lk[:, 10:13]
-        qx, qy, qz, qw = lk[:, 3], lk[:, 4], lk[:, 5], lk[:, 6]
-        spin = qd[:10]
-        n_ax = self._n_axles
-        phi, phid = q[10:10 + n_ax], qd[10:10 + n_ax]
-        phi_fw, phid_fw = float(q[10 + n_ax]), float(qd[10 + n_ax])
-
-        # spin axis of each wheel (its y axis, world) from the quaternion (x, y, z, w)
-        yx = 2.0 * (qx * qy - qw * qz)
-        yy = 1.0 - 2.0 * (qx * qx + qz * qz)
-        yz = 2.0 * (qy * qz + qw * qx)
-        # 2. normal forces and contact points
+        tl = ls[10]
+        chk = sum(tl[0]) + sum(tl[1]) + sum(tl[6]) + sum(tl[7]) + sum(s[1] for s in js)
+        self._trailer_prev = tl[0] + tl[1] + tl[6] + tl[7]     # for the one-step accelerations in state()
         spring = self.contact == "spring"
-        if spring:
-            fz, cx, cy = self._spring_contacts(pos, vel, omg, yx, yy, yz)
-        else:
-            fz, cx, cy = self._contacts(pos, vel)
-        self._fz_last = fz
-        if self.static_friction is None:
-            # 3. tyre kinematics: heading x_t = y_w × z_W (horizontal), lateral y_t = z_W × x_t
-            nrm = np.hypot(yx, yy)
+        tyre_on = self.static_friction is None
+        # 2. normal forces and contact points (Bullet: the contacts of the last step)
+        if not spring:
+            fz, mx, my = self._contact_sums()
+        wl, consts, re_l, is_drive, rows = self._wl, self._tyre_consts, self._re_l, self._is_drive, self._reaction_row
+        atan, sin, tan, hypot, tanh, atan2 = math.atan, math.sin, math.tan, math.hypot, math.tanh, math.atan2
+        v_min = SLIP_V_MIN_MPS
+        ta_max = self._tan_alpha_max
+        q_drive = drive / self._n_drive                   # open and inter-axle differentials (paper eq. 4)
+        react = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]   # tractor, drive bogie, trailer bogie
+        forces: list[float] = []
+        fz_l, fx_l, fy_l = [0.0] * 10, [0.0] * 10, [0.0] * 10
+        for i in range(10):
+            s = ls[i]
+            (px, py, pz), (qx, qy, qz, qw), (vx0, vy0, vz0), (ox, oy, oz) = s[0], s[1], s[6], s[7]
+            chk += px + py + pz + qx + qy + qz + qw + vx0 + vy0 + vz0 + ox + oy + oz
+            spin = js[i][1]
+            # spin axis of the wheel (its y axis, world) from the quaternion (x, y, z, w)
+            yx = 2.0 * (qx * qy - qw * qz)
+            yy = 1.0 - 2.0 * (qx * qx + qz * qz)
+            yz = 2.0 * (qy * qz + qw * qx)
+            if spring:
+                # explicit tyre springs per collider sphere (CONTACT_MODELS); the spin adds nothing to
+                # the sphere centre's vertical velocity (ω ∥ y_w)
+                f, m_off = 0.0, 0.0
+                vrot = ox * yy - oy * yx
+                for off, r0, k_t, c_t in self._spheres[i]:
+                    delta = r0 - (pz + off * yz)
+                    if delta > 0.0:
+                        fs = k_t * delta - c_t * (vz0 + off * vrot)
+                        if fs > 0.0:
+                            f += fs
+                            m_off += fs * off
+                if f > 0.0:
+                    cx, cy = px + m_off / f * yx, py + m_off / f * yy
+                else:
+                    cx, cy = px, py
+            else:
+                f = fz[i]
+                if f > 0.0:   # centre of pressure, moved with the hub over the step
+                    cx, cy = mx[i] / f + vx0 * dt, my[i] / f + vy0 * dt
+                else:
+                    cx, cy = px, py
+            fz_l[i] = f
+            if not tyre_on:
+                continue
+            (iv, mu_a, mu_b, mu_min, kx_a, kx_b, kx_min, ky_a, ky_b, ky_min, xpx, xpy,
+             Cx, Cy, Ex, Ey, m_fr, r_rr) = consts[i]
+            # 3. tyre kinematics: heading x_t = y_w × z_W (horizontal), lateral y_t = z_W × x_t; velocity
+            #    of the wheel carrier (the wheel without its spin) at the contact point
+            nrm = hypot(yx, yy)
             hx, hy = yy / nrm, -yx / nrm
-            rx, ry, rz = cx - pos[:, 0], cy - pos[:, 1], -pos[:, 2]
-            wx, wy, wz = omg[:, 0] - spin * yx, omg[:, 1] - spin * yy, omg[:, 2] - spin * yz   # carrier
-            vcx = vel[:, 0] + wy * rz - wz * ry
-            vcy = vel[:, 1] + wz * rx - wx * rz
+            rx, ry, rz = cx - px, cy - py, -pz
+            wx, wy, wz = ox - spin * yx, oy - spin * yy, oz - spin * yz
+            vcx = vx0 + wy * rz - wz * ry
+            vcy = vy0 + wz * rx - wx * rz
             vx = vcx * hx + vcy * hy
             vy = vcy * hx - vcx * hy
-            kappa, alpha = slips(spin, vx, vy, self._r_e)
-            # 4. tyre forces, applied at the contact points
-            if self._single_tyre is not None:
-                fx, fy = tyre_forces(fz, kappa, alpha, self._single_tyre, self._n_tyres)
-                tau_spin = rolling_resistance_torque_nm(fz, spin, self._single_tyre)
-            else:
-                fx, fy, tau_spin = np.zeros(10), np.zeros(10), np.zeros(10)
-                for tyre, idx in self._tyre_groups:
-                    fx[idx], fy[idx] = tyre_forces(fz[idx], kappa[idx], alpha[idx], tyre, self._n_tyres[idx])
-                    tau_spin[idx] = rolling_resistance_torque_nm(fz[idx], spin[idx], tyre)
-            self._fx, self._fy = fx, fy
-            Fx_W = (fx * hx - fy * hy).tolist()
-            Fy_W = (fx * hy + fy * hx).tolist()
-            Fz_W = fz.tolist() if spring else [0.0] * 10        # Bullet applies its own normal force
-            cxl, cyl, loaded = cx.tolist(), cy.tolist(), (fz > 0.0).tolist()
-            for i, link in enumerate(self._wheel_links):
-                if loaded[i]:
-                    p.applyExternalForce(b, link, (Fx_W[i], Fy_W[i], Fz_W[i]), (cxl[i], cyl[i], 0.0), p.WORLD_FRAME,
-                                         physicsClientId=c)
-            # 5. drive (equal per drive wheel) and rolling resistance as spin-joint torques; the
-            #    housing reactions go to the frame (drive) and to the road (rolling resistance)
-            d = self._drive_slots
-            tau_drive = open_differential_torques_nm(drive, len(d))
-            tau_spin[d] += tau_drive
-            # F_x acts at the contact point, r_loaded below the hub, but the slip kinematics use the rolling
-            # radius r_e: add −(r_e − r_loaded) F_x so that the wheel feels F_x on the lever r_e and the
-            # tyre neither makes nor loses energy (T ω = F_x v at zero slip); else the drive would be
-            # r_e / r_loaded = 7 % too effective
-            tau_spin -= (self._r_e - pos[:, 2]) * fx
-            # rows: tractor (steer wheels' spin torques − the drive torques), drive bogie, trailer bogie
-            tq = (self._reaction_map * np.concatenate([tau_spin, tau_drive])) @ np.column_stack([yx, yy, yz])[self._reaction_cols]
-            for link, t3 in zip(self._reaction_links, tq.tolist()):
+            den = max(abs(vx), v_min)
+            kap = (spin * re_l[i] - vx) / den              # slips(): κ, and tan α = −v_y / den
+            ta = min(max(-vy / den, -ta_max), ta_max)       # |α| ≤ 1.5 rad as in tyre_forces
+            # 4. combined-slip tyre forces (testbed.tyre.tyre_forces, per wheel)
+            fzs = f if f > 0.0 else 0.0
+            r = fzs * iv
+            mu = max(mu_a - mu_b * r, mu_min)
+            bx = max(kx_a - kx_b * r, kx_min) / (Cx * mu)
+            by = max(ky_a - ky_b * r, ky_min) / (Cy * mu)
+            d = mu * fzs
+            tap = tan(xpy / by)
+            rho = hypot(kap * (bx / xpx), ta / tap)
+            xs = rho * xpx
+            sx = (sin(Cx * atan(xs if Ex == 0.0 else xs - Ex * (xs - atan(xs)))) / xs) if xs > 1e-8 else Cx
+            fx = kap * d * bx * sx
+            qq = rho * tap
+            aeq = atan(qq)
+            sec = aeq / qq if qq > 1e-8 else 1.0
+            xa = by * aeq
+            sy = (sin(Cy * atan(xa if Ey == 0.0 else xa - Ey * (xa - atan(xa)))) / xa) if xa > 1e-8 else Cy
+            fy = ta * d * by * sy * sec
+            fx_l[i], fy_l[i] = fx, fy
+            if f > 0.0:
+                p.applyExternalForce(b, wl[i], (fx * hx - fy * hy, fx * hy + fy * hx, f if spring else 0.0),
+                                     (cx, cy, 0.0), p.WORLD_FRAME, physicsClientId=c)
+            # 5. rolling resistance (smoothed sign of ω), the drive torque, and −(r_e − r_loaded) F_x: F_x acts
+            #    at the contact point, r_loaded below the hub, but the slip kinematics use r_e; so that the
+            #    wheel feels F_x on the lever r_e and the tyre neither makes nor loses energy
+            t = m_fr * fzs * r_rr * tanh(spin / 0.5)
+            if is_drive[i]:
+                t += q_drive
+                tr = react[0]             # the drive reaction goes to the tractor frame
+                tr[0] -= q_drive * yx
+                tr[1] -= q_drive * yy
+                tr[2] -= q_drive * yz
+            t -= (re_l[i] - pz) * fx
+            forces.append(t)
+            row = react[rows[i]]          # the housing reaction to the body the axle is pitch-rigid with
+            row[0] += t * yx
+            row[1] += t * yy
+            row[2] += t * yz
+        if not math.isfinite(chk):
+            raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
+        self._fz_last = np.array(fz_l)
+        self._fx, self._fy = np.array(fx_l), np.array(fy_l)
+        if tyre_on:
+            for link, t3 in zip(self._reaction_links, react):
                 p.applyExternalTorque(b, link, t3, p.WORLD_FRAME, physicsClientId=c)
-        else:
-            tau_spin = None
-        # 6. suspension roll springs and the fifth-wheel coupling
-        tau_roll = roll_spring_torque_nm(phi, phid, self._k_roll, self._c_roll).tolist()
-        tau_fw = float(fifth_wheel_roll_torque_nm(phi_fw, phid_fw, self.vehicle.fifth_wheel))
-        if tau_spin is not None:
-            p.setJointMotorControlArray(b, self._torque_joints, p.TORQUE_CONTROL,
-                                        forces=tau_spin.tolist() + tau_roll + [tau_fw], physicsClientId=c)
+        # 6. suspension roll springs (−K φ − C φ̇) and the fifth-wheel coupling with lash
+        n_ax = self._n_axles
+        kr, cr = self._k_roll_l, self._c_roll_l
+        for a in range(n_ax):
+            phi, phid = js[10 + a][0], js[10 + a][1]
+            forces.append(-kr[a] * phi - cr[a] * phid)
+        kc, lash, cc = self._fw_consts
+        phi, phid = js[10 + n_ax][0], js[10 + n_ax][1]
+        forces.append(-kc * (phi - min(max(phi, -lash), lash)) - cc * phid)
+        if tyre_on:
+            p.setJointMotorControlArray(b, self._torque_joints, p.TORQUE_CONTROL, forces=forces, physicsClientId=c)
         else:   # static friction: the spin joints keep their brake motors
-            p.setJointMotorControlArray(b, self._roll + [self._fw_roll], p.TORQUE_CONTROL,
-                                        forces=tau_roll + [tau_fw], physicsClientId=c)
+            p.setJointMotorControlArray(b, self._roll + [self._fw_roll], p.TORQUE_CONTROL, forces=forces,
+                                        physicsClientId=c)
         # 7. steering
         self._steer_cmd = steer_rad
         self._drive_cmd = drive
         self._send_steer(steer_rad)
         # 8. aerodynamic drag on the tractor, horizontal, against its velocity
-        if self.static_friction is None:
+        if tyre_on:
             pb, _ = p.getBasePositionAndOrientation(b, physicsClientId=c)
             vb, _ = p.getBaseVelocity(b, physicsClientId=c)
-            vh = math.hypot(vb[0], vb[1])
+            vh = hypot(vb[0], vb[1])
             if vh > 0.0:
                 k = self.vehicle.aero.drag_force_n(vh) / vh
                 p.applyExternalForce(b, -1, (-k * vb[0], -k * vb[1], 0.0), (pb[0], pb[1], self._aero_height_m),
@@ -747,40 +841,39 @@ class Simulator:
 
     # --- observation -----------------------------------------------------------------------------
     def state(self) -> SimState:
-        """A frozen snapshot of the current state (after the last step)."""
+        """A frozen snapshot of the current state (after the last step).
+
+        Scalar maths on PyBullet's tuples (it runs at the output and control rates); the same
+        quantities as ``quat_to_matrix``, ``euler_zyx`` and ``testbed.truth.llt_units``."""
         c, b = self.client, self.body
         pb, qb = p.getBasePositionAndOrientation(b, physicsClientId=c)
         vb, wb = p.getBaseVelocity(b, physicsClientId=c)
-        ls = p.getLinkStates(b, self._query_links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
-        js = p.getJointStates(b, self._spin + self._roll + [self._fw_roll] + self._steer, physicsClientId=c)
-        pb, qb, vb, wb = (np.array(a, dtype=float) for a in (pb, qb, vb, wb))
-        pos = np.array([s[0] for s in ls])
-        vel = np.array([s[6] for s in ls])
-        if not (np.all(np.isfinite(pb)) and np.all(np.isfinite(vb)) and np.all(np.isfinite(pos))
-                and np.all(np.isfinite(vel))):
+        tl = p.getLinkState(b, self._trailer, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        js = p.getJointStates(b, self._state_joints, physicsClientId=c)
+        p_tl, q_tl, v_tl, w_tl = tl[0], tl[1], tl[6], tl[7]
+        if not math.isfinite(sum(pb) + sum(qb) + sum(vb) + sum(wb) + sum(p_tl) + sum(q_tl) + sum(v_tl) + sum(w_tl)):
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
-        p_tl, q_tl = np.array(ls[10][0]), np.array(ls[10][1])
-        v_tl, w_tl = np.array(ls[10][6]), np.array(ls[10][7])
-        fz = self._fz_last.copy() if self.contact == "spring" else self._contacts(pos[:10], vel[:10])[0]
-        q = np.array([s[0] for s in js])
-        qd = np.array([s[1] for s in js])
-        n_ax = len(self._roll)
+        fz = self._fz_last.copy() if self.contact == "spring" else np.array(self._contact_sums()[0])
+        q = [s[0] for s in js]
+        qd = [s[1] for s in js]
+        n_ax = self._n_axles
         R_tr = _matrix1(qb)
         R_tl = _matrix1(q_tl)
+        vb_a, wb_a, v_tl_a, w_tl_a = np.array(vb), np.array(wb), np.array(v_tl), np.array(w_tl)
         # tractor c.g. point and front axle (points of the tractor body)
         r_cg = R_tr @ self._r_B_tractor_cg
-        v_cg = vb + _cross(wb, r_cg)
+        v_cg = vb_a + _cross(wb, r_cg)
         speed = float(v_cg @ R_tr[:, 0])
-        p_fa = pb + R_tr @ self._r_B_front_axle
+        p_fa = np.array(pb) + R_tr @ self._r_B_front_axle
         # trailer IMU point and accelerations over the last step
         r_imu = R_tl @ self._r_B_imu
-        p_imu = p_tl + r_imu
-        v_imu = v_tl + _cross(w_tl, r_imu)
-        if self._trailer_prev is not None and self.n_steps > 0:
-            prev = self._trailer_prev
-            a_tl = (v_tl - prev[7:10]) / self.dt_s
+        p_imu = np.array(p_tl) + r_imu
+        v_imu = v_tl_a + _cross(w_tl, r_imu)
+        prev = self._trailer_prev
+        if prev is not None and self.n_steps > 0:
+            a_tl = (v_tl_a - np.array(prev[7:10])) / self.dt_s
             r_imu_prev = _matrix1(prev[3:7]) @ self._r_B_imu
-            v_imu_prev = prev[7:10] + _cross(prev[10:13], r_imu_prev)
+            v_imu_prev = np.array(prev[7:10]) + _cross(prev[10:13], r_imu_prev)
             a_imu = (v_imu - v_imu_prev) / self.dt_s
         else:
             a_tl = np.zeros(3)
@@ -788,25 +881,27 @@ class Simulator:
         roll_a, pitch_a, yaw_a = euler_zyx(qb)
         roll_b, pitch_b, yaw_b = euler_zyx(q_tl)
         ch, sh = math.cos(yaw_b), math.sin(yaw_b)
-        llt_a, llt_b = llt_units(fz)
+        ax, ay = float(a_tl[0]), float(a_tl[1])
+        llt_a, llt_b = _llt_ab(fz.tolist())
         return SimState(
             time_s=self.time_s, fz_n=_ro(fz), fx_n=_ro(self._fx), fy_n=_ro(self._fy),
-            llt_a=float(llt_a), llt_b=float(llt_b),
-            p_W_tractor_m=_ro(pb), q_W_tractor=_ro(qb), v_W_tractor_mps=_ro(vb), omega_W_tractor_radps=_ro(wb),
-            p_W_trailer_m=_ro(p_tl), q_W_trailer=_ro(q_tl), v_W_trailer_mps=_ro(v_tl), omega_W_trailer_radps=_ro(w_tl),
+            llt_a=llt_a, llt_b=llt_b,
+            p_W_tractor_m=_ro(pb), q_W_tractor=_ro(qb), v_W_tractor_mps=_ro(vb_a), omega_W_tractor_radps=_ro(wb_a),
+            p_W_trailer_m=_ro(p_tl), q_W_trailer=_ro(q_tl), v_W_trailer_mps=_ro(v_tl_a),
+            omega_W_trailer_radps=_ro(w_tl_a),
             roll_tractor_rad=roll_a, pitch_tractor_rad=pitch_a, yaw_tractor_rad=yaw_a,
             roll_trailer_rad=roll_b, pitch_trailer_rad=pitch_b, yaw_trailer_rad=yaw_b,
             articulation_rad=_wrap(yaw_a - yaw_b),
             wheel_omega_radps=_ro(qd[:10]), speed_mps=speed,
-            a_W_trailer_mps2=_ro(a_tl), ax_trailer_mps2=float(a_tl[0] * ch + a_tl[1] * sh),
-            ay_trailer_mps2=float(-a_tl[0] * sh + a_tl[1] * ch),
-            omega_B_tractor_radps=_ro(R_tr.T @ wb), omega_B_trailer_radps=_ro(R_tl.T @ w_tl), R_W_trailer=_ro(R_tl),
+            a_W_trailer_mps2=_ro(a_tl), ax_trailer_mps2=ax * ch + ay * sh,
+            ay_trailer_mps2=-ax * sh + ay * ch,
+            omega_B_tractor_radps=_ro(R_tr.T @ wb_a), omega_B_trailer_radps=_ro(R_tl.T @ w_tl_a), R_W_trailer=_ro(R_tl),
             p_W_imu_m=_ro(p_imu), v_W_imu_mps=_ro(v_imu), a_W_imu_step_mps2=_ro(a_imu),
-            p_W_front_axle_m=_ro(np.array([p_fa[0], p_fa[1], 0.0])),
-            steer_rad=self._steer_cmd, steer_l_rad=float(q[11 + n_ax]), steer_r_rad=float(q[12 + n_ax]),
+            p_W_front_axle_m=_ro((float(p_fa[0]), float(p_fa[1]), 0.0)),
+            steer_rad=self._steer_cmd, steer_l_rad=q[11 + n_ax], steer_r_rad=q[12 + n_ax],
             drive_torque_nm=self._drive_cmd,
             roll_joint_rad=_ro(q[10:10 + n_ax]), roll_joint_rate_radps=_ro(qd[10:10 + n_ax]),
-            fifth_wheel_roll_rad=float(q[10 + n_ax]),
+            fifth_wheel_roll_rad=q[10 + n_ax],
         )
 
     def sensor_input(self, previous: SimState | None = None):

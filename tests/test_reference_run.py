@@ -21,9 +21,17 @@ DATA = Path(__file__).parent / "data"
 CONFIG = RunConfig("dlc", "full", 80, duration_s=8.0, estimators=())
 FILES = {"bullet": "reference_dlc_full_080.npz", "spring": "reference_dlc_full_080_spring.npz"}
 
-# Bit-identical: the same operations in the same order on the same inputs, and PyBullet is
-# deterministic for a fixed sequence of calls (the recording was reproduced bit for bit).
-_TOL = {"bullet": 0.0, "spring": 0.0}
+# Relative to each column's largest magnitude. Not bit-identical, for two reasons only: the scalar
+# hot path uses libm (math.tan, atan, atan2, hypot, tanh) where the numpy code used numpy's SIMD
+# kernels, which differ in the last ulp for 0.5-28 % of arguments (measured on 2e5 normal draws:
+# tan 0.5 %, atan 0.15 %, atan2 3.5 %, hypot 0.5 %, tanh 28 %), and the housing-reaction torques are
+# summed wheel by wheel instead of by BLAS. That is ~1e-16 relative per step; the vehicle's dynamics are
+# damped (not chaotic), so after 10^4 steps the states agree to ~1e-13 relative (measured: poses
+# 2e-13 m, tyre forces <= 4e-12 of their scale). The one-step accelerations (ax_trailer_mps2,
+# and the IMU's) divide velocity differences by dt = 1e-3 s and come out at 1.1e-9 of their scale.
+# 1e-8 is ten times the worst measured column; a physics change (a different term, constant or
+# order of operations in the model) shows up at 1e-4 or more.
+_TOL = {"bullet": 1e-8, "spring": 1e-8}
 
 
 def _reference(contact: str):
