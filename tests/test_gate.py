@@ -132,3 +132,39 @@ def _env():
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
     return env
+
+
+def _readme_block(marker: str) -> str:
+    text = (ROOT / "README.md").read_text()
+    after = text.split(f"<!-- {marker} -->", 1)[1]
+    return after.split("```", 2)[1].split("\n", 1)[1]
+
+
+def test_readme_plugin_example_runs_as_written(smoke_logs, tmp_path):
+    """The README's plug-in estimator and its commands, as written (the campaign line is replaced by the
+    smoke logs this module already simulated)."""
+    (tmp_path / "my_estimators.py").write_text(_readme_block("plugin-example"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "smoke").symlink_to(smoke_logs, target_is_directory=True)
+    commands = [c for c in _readme_block("plugin-commands").splitlines() if c.strip()]
+    assert commands[0].startswith("llt-testbed campaign campaigns/smoke.toml --out out/smoke")
+    for cmd in commands[1:]:
+        done = subprocess.run(cmd, shell=True, cwd=tmp_path, capture_output=True, text=True, env=_env())
+        assert done.returncode == 0, f"{cmd}\n{done.stdout}\n{done.stderr}"
+    assert "lowpass_ay" in done.stdout and "PASS" in done.stdout
+    assert (tmp_path / "my_baseline.json").is_file()
+
+
+def test_llt_gate_fixture_in_a_users_test_suite(smoke_logs, pytester):
+    """The pytest plugin as a user would use it, in a separate pytest run."""
+    pytester.makepyfile(my_estimators=_readme_block("plugin-example"))
+    pytester.makepyfile(test_user=f'''
+def test_update_then_gate(llt_gate, tmp_path):
+    base = tmp_path / "my_baseline.json"
+    llt_gate(str(base), logs=r"{smoke_logs}", estimators=["my_estimators:LowPassAy"], update=True)
+    result = llt_gate(str(base), logs=r"{smoke_logs}", estimators=["my_estimators:LowPassAy"])
+    assert result.passed, result.format()
+''')
+    res = pytester.runpytest_subprocess("-q")
+    res.assert_outcomes(passed=1)
