@@ -151,6 +151,29 @@ def _cross(a, b) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+
+def _rows3(q) -> tuple:
+    """Rows of ``quat_to_matrix`` of one quaternion (x, y, z, w), as tuples (scalar maths)."""
+    x, y, z, w = q
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def _mv(R, v) -> tuple:
+    """R v for R given as rows."""
+    return tuple(r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in R)
+
+
+def _mtv(R, v) -> tuple:
+    """Rᵀ v for R given as rows."""
+    return tuple(R[0][k] * v[0] + R[1][k] * v[1] + R[2][k] * v[2] for k in range(3))
+
+
+def _add_cross(u, w, r) -> tuple:
+    """u + w × r for 3-sequences."""
+    return (u[0] + (w[1] * r[2] - w[2] * r[1]), u[1] + (w[2] * r[0] - w[0] * r[2]), u[2] + (w[0] * r[1] - w[1] * r[0]))
+
 def euler_zyx(q) -> tuple[float, float, float]:
     """(roll, pitch, yaw) of R = Rz(yaw) Ry(pitch) Rx(roll) from a quaternion (x, y, z, w).
 
@@ -487,6 +510,21 @@ class Simulator:
         self._r_B_tractor_cg = np.array([v.tractor.cg_x_m, 0.0, v.tractor.cg_height_m]) - tr_com
         self._r_B_front_axle = np.array([v.tractor.steer.x_m, 0.0, 0.0]) - tr_com
         self._r_B_imu = imu_position_V_m(v) - tl_com
+        self._r_B_tractor_cg_l = self._r_B_tractor_cg.tolist()
+        self._r_B_front_axle_l = self._r_B_front_axle.tolist()
+        self._r_B_imu_l = self._r_B_imu.tolist()
+        na = len(v.axles)
+        layout = (("fz_n", 10), ("fx_n", 10), ("fy_n", 10), ("p_W_tractor_m", 3), ("q_W_tractor", 4),
+                  ("v_W_tractor_mps", 3), ("omega_W_tractor_radps", 3), ("p_W_trailer_m", 3), ("q_W_trailer", 4),
+                  ("v_W_trailer_mps", 3), ("omega_W_trailer_radps", 3), ("wheel_omega_radps", 10),
+                  ("a_W_trailer_mps2", 3), ("omega_B_tractor_radps", 3), ("omega_B_trailer_radps", 3),
+                  ("R_W_trailer", 9), ("p_W_imu_m", 3), ("v_W_imu_mps", 3), ("a_W_imu_step_mps2", 3),
+                  ("p_W_front_axle_m", 3), ("roll_joint_rad", na), ("roll_joint_rate_radps", na))
+        self._state_slices: dict[str, tuple[int, int]] = {}
+        i0 = 0
+        for name, n in layout:
+            self._state_slices[name] = (i0, i0 + n)
+            i0 += n
 
         # collider spheres per wheel (for contact="spring"): lateral offsets along the spin axis
         off = np.zeros((10, 2))
@@ -502,7 +540,7 @@ class Simulator:
         self._sph_r = np.array([axle_of[w].tyre.unloaded_radius_m for w in WHEEL_NAMES])[:, None]
         self._sph_k = np.array([axle_of[w].tyre.vertical_stiffness_n_per_m for w in WHEEL_NAMES])[:, None]
         self._sph_c = np.array([axle_of[w].tyre.vertical_damping_ns_per_m for w in WHEEL_NAMES])[:, None]
-        self._fz_last = np.zeros(10)
+        self._fz_last = [0.0] * 10
         if self.contact == "spring":
             # explicit springs: an axle hopping on its tyres must stay far inside dt ω < 2
             for a in v.axles:
@@ -523,8 +561,8 @@ class Simulator:
         self._steer_sent: tuple[float, float] | None = None
         self._drive_cmd = 0.0
         self._send_steer(0.0)
-        self._fx = np.zeros(10)
-        self._fy = np.zeros(10)
+        self._fx_l = [0.0] * 10
+        self._fy_l = [0.0] * 10
         self._trailer_prev: tuple | None = None    # trailer COM (pos, quat, v, omega) before the last step
         self._scalar_constants()
 
@@ -803,8 +841,7 @@ class Simulator:
             row[2] += t * yz
         if not math.isfinite(chk):
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
-        self._fz_last = np.array(fz_l)
-        self._fx, self._fy = np.array(fx_l), np.array(fy_l)
+        self._fz_last, self._fx_l, self._fy_l = fz_l, fx_l, fy_l
         if tyre_on:
             for link, t3 in zip(self._reaction_links, react):
                 p.applyExternalTorque(b, link, t3, p.WORLD_FRAME, physicsClientId=c)
@@ -843,9 +880,10 @@ class Simulator:
     def state(self) -> SimState:
         """A frozen snapshot of the current state (after the last step).
 
-        Scalar maths on PyBullet's tuples (it runs at the output and control rates); the same
-        quantities as ``quat_to_matrix``, ``euler_zyx`` and ``testbed.truth.llt_units``."""
-        c, b = self.client, self.body
+        Scalar maths on PyBullet's tuples (it runs at the output and control rates), the same
+        quantities as ``quat_to_matrix``, ``euler_zyx`` and ``testbed.truth.llt_units``; every array
+        field is a read-only view of one buffer built at the end."""
+        c, b, dt = self.client, self.body, self.dt_s
         pb, qb = p.getBasePositionAndOrientation(b, physicsClientId=c)
         vb, wb = p.getBaseVelocity(b, physicsClientId=c)
         tl = p.getLinkState(b, self._trailer, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
@@ -853,55 +891,51 @@ class Simulator:
         p_tl, q_tl, v_tl, w_tl = tl[0], tl[1], tl[6], tl[7]
         if not math.isfinite(sum(pb) + sum(qb) + sum(vb) + sum(wb) + sum(p_tl) + sum(q_tl) + sum(v_tl) + sum(w_tl)):
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
-        fz = self._fz_last.copy() if self.contact == "spring" else np.array(self._contact_sums()[0])
+        fz = list(self._fz_last) if self.contact == "spring" else self._contact_sums()[0]
         q = [s[0] for s in js]
         qd = [s[1] for s in js]
         n_ax = self._n_axles
-        R_tr = _matrix1(qb)
-        R_tl = _matrix1(q_tl)
-        vb_a, wb_a, v_tl_a, w_tl_a = np.array(vb), np.array(wb), np.array(v_tl), np.array(w_tl)
+        R_tr = _rows3(qb)
+        R_tl = _rows3(q_tl)
         # tractor c.g. point and front axle (points of the tractor body)
-        r_cg = R_tr @ self._r_B_tractor_cg
-        v_cg = vb_a + _cross(wb, r_cg)
-        speed = float(v_cg @ R_tr[:, 0])
-        p_fa = np.array(pb) + R_tr @ self._r_B_front_axle
+        r_cg = _mv(R_tr, self._r_B_tractor_cg_l)
+        w0, w1, w2 = wb
+        v_cg = (vb[0] + (w1 * r_cg[2] - w2 * r_cg[1]), vb[1] + (w2 * r_cg[0] - w0 * r_cg[2]),
+                vb[2] + (w0 * r_cg[1] - w1 * r_cg[0]))
+        speed = v_cg[0] * R_tr[0][0] + v_cg[1] * R_tr[1][0] + v_cg[2] * R_tr[2][0]
+        r_fa = _mv(R_tr, self._r_B_front_axle_l)
         # trailer IMU point and accelerations over the last step
-        r_imu = R_tl @ self._r_B_imu
-        p_imu = np.array(p_tl) + r_imu
-        v_imu = v_tl_a + _cross(w_tl, r_imu)
+        r_imu = _mv(R_tl, self._r_B_imu_l)
+        p_imu = (p_tl[0] + r_imu[0], p_tl[1] + r_imu[1], p_tl[2] + r_imu[2])
+        v_imu = _add_cross(v_tl, w_tl, r_imu)
         prev = self._trailer_prev
         if prev is not None and self.n_steps > 0:
-            a_tl = (v_tl_a - np.array(prev[7:10])) / self.dt_s
-            r_imu_prev = _matrix1(prev[3:7]) @ self._r_B_imu
-            v_imu_prev = np.array(prev[7:10]) + _cross(prev[10:13], r_imu_prev)
-            a_imu = (v_imu - v_imu_prev) / self.dt_s
+            a_tl = ((v_tl[0] - prev[7]) / dt, (v_tl[1] - prev[8]) / dt, (v_tl[2] - prev[9]) / dt)
+            v_imu_prev = _add_cross(prev[7:10], prev[10:13], _mv(_rows3(prev[3:7]), self._r_B_imu_l))
+            a_imu = ((v_imu[0] - v_imu_prev[0]) / dt, (v_imu[1] - v_imu_prev[1]) / dt, (v_imu[2] - v_imu_prev[2]) / dt)
         else:
-            a_tl = np.zeros(3)
-            a_imu = np.zeros(3)
+            a_tl = a_imu = (0.0, 0.0, 0.0)
         roll_a, pitch_a, yaw_a = euler_zyx(qb)
         roll_b, pitch_b, yaw_b = euler_zyx(q_tl)
         ch, sh = math.cos(yaw_b), math.sin(yaw_b)
-        ax, ay = float(a_tl[0]), float(a_tl[1])
-        llt_a, llt_b = _llt_ab(fz.tolist())
+        ax, ay = a_tl[0], a_tl[1]
+        llt_a, llt_b = _llt_ab(fz)
+        # one read-only buffer, sliced into the array fields (order = _STATE_LAYOUT)
+        buf = np.array([*fz, *self._fx_l, *self._fy_l, *pb, *qb, *vb, *wb, *p_tl, *q_tl, *v_tl, *w_tl,
+                        *qd[:10], *a_tl, *_mtv(R_tr, wb), *_mtv(R_tl, w_tl), *R_tl[0], *R_tl[1], *R_tl[2],
+                        *p_imu, *v_imu, *a_imu, pb[0] + r_fa[0], pb[1] + r_fa[1], 0.0,
+                        *q[10:10 + n_ax], *qd[10:10 + n_ax]])
+        buf.setflags(write=False)
+        v = {name: buf[i:j] for name, (i, j) in self._state_slices.items()}
+        v["R_W_trailer"] = v["R_W_trailer"].reshape(3, 3)
         return SimState(
-            time_s=self.time_s, fz_n=_ro(fz), fx_n=_ro(self._fx), fy_n=_ro(self._fy),
-            llt_a=llt_a, llt_b=llt_b,
-            p_W_tractor_m=_ro(pb), q_W_tractor=_ro(qb), v_W_tractor_mps=_ro(vb_a), omega_W_tractor_radps=_ro(wb_a),
-            p_W_trailer_m=_ro(p_tl), q_W_trailer=_ro(q_tl), v_W_trailer_mps=_ro(v_tl_a),
-            omega_W_trailer_radps=_ro(w_tl_a),
+            time_s=self.time_s, llt_a=llt_a, llt_b=llt_b,
             roll_tractor_rad=roll_a, pitch_tractor_rad=pitch_a, yaw_tractor_rad=yaw_a,
             roll_trailer_rad=roll_b, pitch_trailer_rad=pitch_b, yaw_trailer_rad=yaw_b,
-            articulation_rad=_wrap(yaw_a - yaw_b),
-            wheel_omega_radps=_ro(qd[:10]), speed_mps=speed,
-            a_W_trailer_mps2=_ro(a_tl), ax_trailer_mps2=ax * ch + ay * sh,
-            ay_trailer_mps2=-ax * sh + ay * ch,
-            omega_B_tractor_radps=_ro(R_tr.T @ wb_a), omega_B_trailer_radps=_ro(R_tl.T @ w_tl_a), R_W_trailer=_ro(R_tl),
-            p_W_imu_m=_ro(p_imu), v_W_imu_mps=_ro(v_imu), a_W_imu_step_mps2=_ro(a_imu),
-            p_W_front_axle_m=_ro((float(p_fa[0]), float(p_fa[1]), 0.0)),
+            articulation_rad=_wrap(yaw_a - yaw_b), speed_mps=speed,
+            ax_trailer_mps2=ax * ch + ay * sh, ay_trailer_mps2=-ax * sh + ay * ch,
             steer_rad=self._steer_cmd, steer_l_rad=q[11 + n_ax], steer_r_rad=q[12 + n_ax],
-            drive_torque_nm=self._drive_cmd,
-            roll_joint_rad=_ro(q[10:10 + n_ax]), roll_joint_rate_radps=_ro(qd[10:10 + n_ax]),
-            fifth_wheel_roll_rad=q[10 + n_ax],
+            drive_torque_nm=self._drive_cmd, fifth_wheel_roll_rad=q[10 + n_ax], **v,
         )
 
     def sensor_input(self, previous: SimState | None = None):
