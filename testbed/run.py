@@ -182,9 +182,7 @@ def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact
                     events.append(ev)
                 rows.append(_row(t, state, steer, torque, follower.last_lateral_error_m, sample))
                 pr = [t]
-                for name, (pos, quat) in sim.link_poses(DRAWN_LINKS).items():
-                    pr.extend(pos.tolist())
-                    pr.extend(quat.tolist())
+                pr.extend(sim.pose_values(DRAWN_LINKS))
                 pose_rows.append(pr)
                 if monitor.rolled_over:
                     rolled = True

@@ -559,6 +559,7 @@ class Simulator:
                                                     [math.sin(pose[2]), math.cos(pose[2]), 0.0], [0, 0, 1]]))
         self._steer_cmd = 0.0
         self._steer_sent: tuple[float, float] | None = None
+        self._steer_in: float | None = None
         self._drive_cmd = 0.0
         self._send_steer(0.0)
         self._fx_l = [0.0] * 10
@@ -650,6 +651,9 @@ class Simulator:
 
     # --- stepping --------------------------------------------------------------------------------
     def _send_steer(self, steer_rad: float) -> None:
+        if steer_rad == self._steer_in and self._steer_sent is not None:
+            return          # same command as last step: the position motor persists
+        self._steer_in = steer_rad
         if self.ackermann:
             dl, dr = ackermann_angles(steer_rad, self._wheelbase_m, self._kingpin_track_m)
         else:
@@ -798,15 +802,23 @@ class Simulator:
             vcy = vy0 + wz * rx - wx * rz
             vx = vcx * hx + vcy * hy
             vy = vcy * hx - vcx * hy
-            den = max(abs(vx), v_min)
+            den = -vx if vx < 0.0 else vx
+            if den < v_min:
+                den = v_min
             kap = (spin * re_l[i] - vx) / den              # slips(): κ, and tan α = −v_y / den
-            ta = min(max(-vy / den, -ta_max), ta_max)       # |α| ≤ 1.5 rad as in tyre_forces
+            ta = -vy / den
+            if ta > ta_max or ta < -ta_max:     # |α| ≤ 1.5 rad as in tyre_forces
+                ta = ta_max if ta > 0.0 else -ta_max
             # 4. combined-slip tyre forces (testbed.tyre.tyre_forces, per wheel)
             fzs = f if f > 0.0 else 0.0
             r = fzs * iv
-            mu = max(mu_a - mu_b * r, mu_min)
-            bx = max(kx_a - kx_b * r, kx_min) / (Cx * mu)
-            by = max(ky_a - ky_b * r, ky_min) / (Cy * mu)
+            mu = mu_a - mu_b * r
+            if mu < mu_min:
+                mu = mu_min
+            kx = kx_a - kx_b * r
+            ky = ky_a - ky_b * r
+            bx = (kx if kx > kx_min else kx_min) / (Cx * mu)
+            by = (ky if ky > ky_min else ky_min) / (Cy * mu)
             d = mu * fzs
             tap = tan(xpy / by)
             rho = hypot(kap * (bx / xpx), ta / tap)
@@ -945,17 +957,24 @@ class Simulator:
 
     def link_poses(self, names=DRAWN_LINKS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World poses (centre-of-mass frames: position (3,), quaternion (x, y, z, w) (4,)) by link name."""
+        v = self.pose_values(names)
+        return {n: (np.array(v[7 * k:7 * k + 3]), np.array(v[7 * k + 3:7 * k + 7])) for k, n in enumerate(names)}
+
+    def pose_values(self, names=DRAWN_LINKS) -> list[float]:
+        """The poses of ``link_poses`` flattened: (x, y, z, qx, qy, qz, qw) per link, in ``names`` order
+        (one list per output sample, for the run's pose table)."""
         c, b = self.client, self.body
-        out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         idx = [self.link_index[n] for n in names]
         children = [i for i in idx if i >= 0]
         states = dict(zip(children, p.getLinkStates(b, children, computeForwardKinematics=1, physicsClientId=c))) if children else {}
-        for n, i in zip(names, idx):
+        out: list[float] = []
+        for i in idx:
             if i < 0:
                 pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=c)
             else:
                 pos, orn = states[i][0], states[i][1]
-            out[n] = (np.array(pos), np.array(orn))
+            out.extend(pos)
+            out.extend(orn)
         return out
 
     def joint_states(self, names) -> dict[str, tuple[float, float]]:
