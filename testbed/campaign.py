@@ -613,6 +613,11 @@ def _local_executor(workers: int | None) -> cf.Executor:
     n = workers if workers is not None else (os.cpu_count() or 1)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    # One BLAS thread per worker: OpenBLAS helper threads spin after each BLAS call and take the other
+    # workers' cores. Set in this (parent) process so that the spawned workers inherit it before their
+    # numpy loads (an initializer would run after this module's own numpy import).
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
                                   max_tasks_per_child=1)
 
