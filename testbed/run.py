@@ -37,7 +37,7 @@ from .manoeuvres import build_path
 from .metrics import rms_error
 from .params import WHEEL_NAMES, VehicleParams, default_vehicle
 from .sensors import SensorModel
-from .sim import DRAWN_LINKS, SimState, Simulator, sensor_input
+from .sim import DEFAULT_CONTACT, DRAWN_LINKS, SimState, Simulator, sensor_input
 from .truth import TruthMonitor, static_wheel_loads_n
 
 __all__ = ["CONTROL_RATE_HZ", "TIMESERIES_COLUMNS", "POSE_FIELDS", "DRAWN_LINKS", "simulate", "summary_json",
@@ -90,11 +90,12 @@ def _none_if_nan(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact: str = "bullet") -> RunResult:
+def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact: str = DEFAULT_CONTACT) -> RunResult:
     """Simulate one run (module docstring) and return its ``RunResult``.
 
     ``vehicle`` overrides the truth model (default: ``default_vehicle(config.loading)``); ``contact``
-    selects the tyre normal-force model (``testbed.sim.CONTACT_MODELS``). Raises
+    selects the tyre normal-force model (``testbed.sim.CONTACT_MODELS``; default
+    ``testbed.sim.DEFAULT_CONTACT``). Raises
     ``ConfigError`` for a configuration that cannot run and ``testbed.sim.SimulationError`` on a
     divergence; a rollover ends the run cleanly (``summary["rolled_over"]``).
     """

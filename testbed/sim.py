@@ -26,10 +26,13 @@ Per step, in this order (``step``):
    wheel links and the trailer, with velocities), ``getContactPoints(vehicle, ground)``;
 2. normal force and centre of pressure per wheel (contacts of the last step; the contact point is moved
    by the hub's motion over that step);
-3. tyre kinematics, vectorised over the 10 wheels: velocity of the wheel carrier (wheel without its
+3. tyre kinematics, wheel by wheel in scalar Python on PyBullet's tuples (numpy's per-call overhead
+   on 10-element arrays cost more than the maths; ``tests/test_reference_run.py`` pins the result
+   against the numpy implementation it replaced): velocity of the wheel carrier (wheel without its
    spin) at the contact point, in the wheel heading frame (x = spin axis × road normal) → κ, α
    (``testbed.tyre``);
-4. ``tyre_forces`` → ``applyExternalForce`` at the contact points;
+4. the combined-slip forces of ``testbed.tyre.tyre_forces`` (same equations, constants and order)
+   → ``applyExternalForce`` at the contact points;
 5. drive torque, equal on the four drive wheels (open and inter-axle differentials), and rolling
    resistance on every wheel, as spin-joint torques; their reactions on the axle housings are routed
    where the hardware sends them: the drive reaction to the tractor frame (torque rods, engine mount),
@@ -42,6 +45,8 @@ Per step, in this order (``step``):
    bicycle angle (re-sent only when it changes; a position motor persists);
 8. aerodynamic drag on the tractor at ``AeroParams.centre_height_m``;
 9. ``stepSimulation``.
+
+Normal forces: ``contact`` (``CONTACT_MODELS``), by default ``DEFAULT_CONTACT`` (``"spring"``).
 
 Tyre model off (``static_friction`` given): Bullet's Coulomb friction with that μ holds the wheels,
 whose spin joints are braked; no tyre, rolling-resistance or drive forces act (a tilt table at rest).
@@ -73,6 +78,7 @@ __all__ = [
     "SLIP_V_MIN_MPS",
     "CONTACT_BREAKING_THRESHOLD_M",
     "CONTACT_MODELS",
+    "DEFAULT_CONTACT",
     "ackermann_angles",
     "slips",
     "quat_to_matrix",
@@ -95,9 +101,9 @@ persistent manifold keeps adding points, up to 4 per sphere, and ``stepSimulatio
 It is a process-wide Bullet global, so every ``Simulator`` sets the same value."""
 
 CONTACT_MODELS = ("bullet", "spring")
-"""Normal-force models of the tyres (``Simulator(contact=...)``):
+"""Normal-force models of the tyres (``Simulator(contact=...)``; default ``DEFAULT_CONTACT``):
 
-- ``"bullet"`` (default): Bullet's soft contact between each collider sphere and the road plane
+- ``"bullet"``: Bullet's soft contact between each collider sphere and the road plane
   (``contactStiffness``/``contactDamping`` = the tyre's k and c, solved implicitly by Bullet), F_z read
   back from ``getContactPoints`` (summed over a wheel's points);
 - ``"spring"``: the same tyre law evaluated here, explicitly, per sphere: F = max(0, k δ + c δ̇) with
@@ -105,6 +111,14 @@ CONTACT_MODELS = ("bullet", "spring")
   collisions with the road are switched off. No contact solve, so a step costs much less; stable while
   dt ω_tyre ≪ 2 (ω_tyre ≈ 55–85 rad/s for the axles on their tyres: dt ω ≈ 0.06–0.09 at 1 ms).
 """
+
+DEFAULT_CONTACT = "spring"
+"""The tyre contact model of ``Simulator`` and ``testbed.run.simulate`` unless one is named (issue
+"Performance"): ``"spring"`` takes ~105 µs per 1 ms step less than Bullet's contact solve (the bare
+``stepSimulation`` 23 instead of 127 µs), which is what brings a run past 5x real time, and on the
+reference lane change (``tests/test_reference_run.py``, dlc full 80 km/h) it agrees with ``"bullet"``
+to LLT_B r.m.s. 1.1e-4 (max 2e-3 of a 0.87 peak), LLT_A 7e-5, trailer roll 2e-5 rad r.m.s.
+``static_friction`` tests at rest stay on ``"bullet"`` (Coulomb friction)."""
 
 DRAWN_LINKS: tuple[str, ...] = (TRACTOR_LINK, TRAILER_LINK, *WHEEL_LINKS.values(), *AXLE_LINKS.values())
 """Links whose world poses (centre-of-mass frames) are logged: the two sprung bodies, the ten wheels
@@ -356,8 +370,9 @@ class Simulator:
       world at t = 0 (m, m, rad). Keyword-only extra.
     - ``ackermann``: steer the two front wheels to Ackermann angles of the bicycle angle (default), or
       both to the same angle.
-    - ``contact``: the tyres' normal-force model, ``"bullet"`` (default) or ``"spring"``
-      (``CONTACT_MODELS``).
+    - ``contact``: the tyres' normal-force model, ``"bullet"`` or ``"spring"`` (``CONTACT_MODELS``);
+      ``None`` (default): ``DEFAULT_CONTACT``, or ``"bullet"`` with ``static_friction`` (Coulomb friction
+      at rest needs Bullet's contacts).
 
     At rest with the tyre model on, the tyres hold the vehicle laterally only through the slip model's
     regularised (viscous) forces, so an unbalanced vehicle (an offset load) sways on its tyres: use
@@ -371,7 +386,7 @@ class Simulator:
 
     def __init__(self, vehicle: VehicleParams, dt_s: float = 0.001, *, initial_speed_mps: float = 0.0,
                  gravity_W=(0.0, 0.0, -G_MPS2), static_friction: float | None = None,
-                 initial_pose_W=(0.0, 0.0, 0.0), ackermann: bool = True, contact: str = "bullet") -> None:
+                 initial_pose_W=(0.0, 0.0, 0.0), ackermann: bool = True, contact: str | None = None) -> None:
         if not isinstance(vehicle, VehicleParams):
             raise TypeError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and 0 < dt_s <= 0.01):
@@ -388,6 +403,8 @@ class Simulator:
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"initial_pose_W must be a finite (x, y, yaw), got {initial_pose_W!r}")
 
+        if contact is None:
+            contact = "bullet" if static_friction is not None else DEFAULT_CONTACT
         if contact not in CONTACT_MODELS:
             raise ValueError(f"contact must be one of {', '.join(CONTACT_MODELS)}, got {contact!r}")
         if contact == "spring" and static_friction is not None:

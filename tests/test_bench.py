@@ -18,6 +18,7 @@ import pytest
 from estimators.base import registry
 from testbed.bench import QUICK, BenchSizes, Figure, extrapolate_paper
 from testbed.cli import main
+from testbed.sim import DEFAULT_CONTACT
 
 FIGURE_KEYS = (
     "bare_step_us", "sim_step_us", "loop_step_us", "step_ratio", "loop_ratio", "rtf_wall", "rtf_cpu",
@@ -73,12 +74,13 @@ def test_details_behind_the_figures(quick_bench):
     sc = d["step_costs"]
     # interleaved: one of each per repeat, and the bare step saw the model's contacts
     assert len(sc["raw"]["bare_cpu"]) == len(sc["raw"]["step_cpu"]) == len(sc["raw"]["loop_cpu"]) == QUICK.step_repeats
-    assert sc["contacts"]["saved"] > 0
+    # Bullet contacts exist only for contact="bullet" ("spring" switches the wheel-road collisions off)
+    assert (sc["contacts"]["saved"] > 0) == (DEFAULT_CONTACT == "bullet")
     assert d["campaign"]["runs"] == 2 * len(QUICK.campaign_loadings)
     assert d["replay"]["logs"] == d["campaign"]["runs"]
     assert d["paper_extrapolation"]["paper"]["runs"] == 88      # campaigns/paper.toml: 2 x 11 x 4
     assert doc["profile"] and all(r["own_us_per_step"] >= 0 for r in doc["profile"])
-    assert all(v > 0 for v in d["pybullet_call_us"].values())
+    assert all(v > 0 for k, v in d["pybullet_call_us"].items() if k != "contacts")   # contacts: 0 for "spring"
 
 
 def test_extrapolation_arithmetic():
