@@ -50,7 +50,7 @@ A run that raises is recorded with ``"status": "failed"`` and the error's first 
 goes on. A rollover is an outcome (``"status": "ok"``, ``rolled_over`` true), not a failure.
 
 Execution is coded against ``concurrent.futures.Executor``: by default a ``ProcessPoolExecutor``
-(``spawn``, ``max_tasks_per_child=1``: a fresh interpreter and PyBullet per run); with
+(``spawn``; workers reused across runs, each run with its own PyBullet client); with
 ``scheduler="tcp://HOST:PORT"`` a Dask ``Client(address).get_executor()`` (optional extra ``dask``).
 The tasks write into ``DIR`` themselves, so on a multi-machine cluster ``DIR`` must be a shared
 folder. Tasks are the top-level function ``execute_run(task: dict)``; run and log functions travel as
@@ -618,8 +618,10 @@ def _local_executor(workers: int | None) -> cf.Executor:
     # numpy loads (an initializer would run after this module's own numpy import).
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                  max_tasks_per_child=1)
+    # Workers are reused across runs: a run owns its PyBullet client and its generator, and
+    # tests/test_worker_reuse.py shows a run in a reused worker is bit-identical to the same run in a
+    # fresh one. Saves per run the process start and the imports (~1.5 s: testbed, scipy via filterpy).
+    return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
 
 
 def run_campaign(campaign: Campaign | str | os.PathLike, out_dir: str | os.PathLike, *,
