@@ -349,14 +349,14 @@ def test_cli_bad_file_is_one_line(tmp_path, capsys):
 
 
 def test_local_process_pool_with_fake_run(tmp_path):
-    # spawn + max_tasks_per_child=1: a fresh interpreter per run; the fakes are imported by name.
+    # spawn workers (reused across runs: tests/test_worker_reuse.py); the fakes are imported by name.
     camp = parse_campaign(FAKE_TOML.replace('["full", "half", "empty"]', '["full"]'), "fake.toml")
     out = run_campaign(camp, tmp_path, workers=2, run_fn="test_campaign:fake_run", log_fn="test_campaign:fake_log",
                        progress=False, report=False)
     assert out.ok and out.n_simulated == 4
     assert all(run_status(tmp_path, c) == "done" for c in camp.runs)
     pids = [json.loads((tmp_path / "runs" / f"{r}.json").read_text())["worker"]["pid"] for r in camp.run_ids]
-    assert len(set(pids)) == 4 and os.getpid() not in pids       # one fresh process per run
+    assert 1 <= len(set(pids)) <= 2 and os.getpid() not in pids  # the two workers, not this process
 
 
 def test_worker_crash_is_charged_to_its_run_only(tmp_path):

@@ -1,5 +1,5 @@
-"""Evidence for reusing campaign workers across runs (dropping ``max_tasks_per_child=1`` in
-``testbed.campaign._local_executor``, which would save ~1 s of process start and imports per run): a
+"""Campaign workers are reused across runs (no ``max_tasks_per_child=1`` in
+``testbed.campaign._local_executor``; it saves the process start and imports of every run): a
 run in a worker that has already simulated other runs gives bit-identical results to the same run in
 a fresh worker. PyBullet's only process-global setting the simulator touches (the contact breaking threshold)
 is set to the same value by every ``Simulator``; this test catches any other state that leaks."""
