@@ -755,12 +755,14 @@ class Simulator:
         if not (math.isfinite(steer_rad) and math.isfinite(drive)):
             raise ValueError(f"steer_rad and drive_torque_total_nm must be finite, got {steer_rad!r}, {drive!r}")
         # 1. batched queries: joint (angle, rate); link COM pos, orn, v, omega
-        js = p.getJointStates(b, self._query_joints, physicsClientId=c)
-        ls = p.getLinkStates(b, self._query_links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        # (positional physicsClientId where the signature allows it: keyword parsing costs ~0.2-1 µs a call)
+        js = p.getJointStates(b, self._query_joints, c)
+        ls = p.getLinkStates(b, self._query_links, 1, 1, c)     # computeLinkVelocity, computeForwardKinematics
         tl = ls[10]
         chk = sum(tl[0]) + sum(tl[1]) + sum(tl[6]) + sum(tl[7]) + sum(s[1] for s in js)
         self._trailer_prev = tl[0] + tl[1] + tl[6] + tl[7]     # for the one-step accelerations in state()
         spring = self.contact == "spring"
+        world = p.WORLD_FRAME
         tyre_on = self.static_friction is None
         # 2. normal forces and contact points (Bullet: the contacts of the last step)
         if not spring:
@@ -851,7 +853,7 @@ class Simulator:
             fx_l[i], fy_l[i] = fx, fy
             if f > 0.0:
                 p.applyExternalForce(b, wl[i], (fx * hx - fy * hy, fx * hy + fy * hx, f if spring else 0.0),
-                                     (cx, cy, 0.0), p.WORLD_FRAME, physicsClientId=c)
+                                     (cx, cy, 0.0), world, c)
             # 5. rolling resistance (smoothed sign of ω), the drive torque, and −(r_e − r_loaded) F_x: F_x acts
             #    at the contact point, r_loaded below the hub, but the slip kinematics use r_e; so that the
             #    wheel feels F_x on the lever r_e and the tyre neither makes nor loses energy
@@ -873,7 +875,7 @@ class Simulator:
         self._fz_last, self._fx_l, self._fy_l = fz_l, fx_l, fy_l
         if tyre_on:
             for link, t3 in zip(self._reaction_links, react):
-                p.applyExternalTorque(b, link, t3, p.WORLD_FRAME, physicsClientId=c)
+                p.applyExternalTorque(b, link, t3, world, c)
         # 6. suspension roll springs (−K φ − C φ̇) and the fifth-wheel coupling with lash
         n_ax = self._n_axles
         kr, cr = self._k_roll_l, self._c_roll_l
@@ -894,15 +896,15 @@ class Simulator:
         self._send_steer(steer_rad)
         # 8. aerodynamic drag on the tractor, horizontal, against its velocity
         if tyre_on:
-            pb, _ = p.getBasePositionAndOrientation(b, physicsClientId=c)
-            vb, _ = p.getBaseVelocity(b, physicsClientId=c)
+            pb, _ = p.getBasePositionAndOrientation(b, c)
+            vb, _ = p.getBaseVelocity(b, c)
             vh = hypot(vb[0], vb[1])
             if vh > 0.0:
                 k = self.vehicle.aero.drag_force_n(vh) / vh
                 p.applyExternalForce(b, -1, (-k * vb[0], -k * vb[1], 0.0), (pb[0], pb[1], self._aero_height_m),
-                                     p.WORLD_FRAME, physicsClientId=c)
+                                     world, c)
         # 9. step
-        p.stepSimulation(physicsClientId=c)
+        p.stepSimulation(c)
         self.n_steps += 1
 
     # --- observation -----------------------------------------------------------------------------
