@@ -171,12 +171,16 @@ class RunConfig:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
 
     def rng(self) -> np.random.Generator:
-        """The run's one random generator, seeded from its whole configuration (conventions.md).
+        """The run's one random generator, seeded from its configuration (conventions.md).
 
-        The same configuration gives the same stream, bit for bit; any change of configuration
-        (including ``seed``) gives another.
+        The same configuration gives the same stream, bit for bit; any change of the run itself
+        (manoeuvre, loading, speed, sensors, rates, ``seed`` ...) gives another. The estimator list is
+        left out on purpose: which estimators watch a run must not change what their sensors saw, so
+        that estimators compared on a run (or replayed later) see the same noise.
         """
-        digest = hashlib.sha256(self.canonical_json().encode()).digest()
+        run = {k: v for k, v in self.to_dict().items() if k != "estimators"}
+        material = json.dumps(run, sort_keys=True, separators=(",", ":"))
+        digest = hashlib.sha256(material.encode()).digest()
         return np.random.default_rng(int.from_bytes(digest[:16], "little"))
 
 

@@ -61,3 +61,13 @@ def test_negative_mass_is_rejected_naming_the_field():
         TyreParams(mass_kg=-1.0)
     with pytest.raises(ParameterError, match="vertical_stiffness_n_per_m"):
         TyreParams(vertical_stiffness_n_per_m=math.nan)
+
+
+def test_run_rng_depends_on_the_run_not_on_the_estimators_watching_it():
+    from testbed.config import RunConfig
+
+    a = RunConfig("dlc", "full", 80, sensors="realistic", estimators=("kamnik2003", "static_ay"))
+    b = RunConfig("dlc", "full", 80, sensors="realistic", estimators=("static_ay",))
+    assert a.rng().random(4).tolist() == b.rng().random(4).tolist()
+    assert a.rng().random() != RunConfig("dlc", "full", 80, sensors="realistic", seed=1).rng().random()
+    assert a.rng().random() != RunConfig("dlc", "full", 60, sensors="realistic").rng().random()
