@@ -58,15 +58,13 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass
-from itertools import chain
 
 import numpy as np
 import pybullet as p
 
-from .params import G_MPS2, WHEEL_NAMES, VehicleParams
-from .suspension import fifth_wheel_roll_torque_nm, open_differential_torques_nm, roll_spring_torque_nm
+from . import tyre as _tyre_mod
+from .params import G_MPS2, WHEEL_NAMES, TyreParams, VehicleParams
 from .truth import UNIT_WHEELS
-from .tyre import rolling_resistance_torque_nm, tyre_forces
 from .urdf_gen import (AXLE_LINKS, BOGIE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
                        TRAILER_LINK, WHEEL_LINKS, build_model, imu_position_V_m, urdf_xml)
 
@@ -150,22 +148,6 @@ def quat_to_matrix(q) -> np.ndarray:
     ], axis=-2)
 
 
-def _matrix1(q) -> np.ndarray:
-    """quat_to_matrix for one quaternion, in scalar maths (state() calls it at the output rate)."""
-    x, y, z, w = (float(v) for v in q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def _cross(a, b) -> np.ndarray:
-    """a × b for two 3-vectors (np.cross costs ~10 µs on 3-vectors)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-
 def _rows3(q) -> tuple:
     """Rows of ``quat_to_matrix`` of one quaternion (x, y, z, w), as tuples (scalar maths)."""
     x, y, z, w = q
@@ -218,6 +200,46 @@ def slips(omega_radps, vx_mps, vy_mps, rolling_radius_m, v_min_mps: float = SLIP
     return (omega_radps * rolling_radius_m - vx_mps) / v_den, -np.arctan2(vy_mps, v_den)
 
 
+def _tyre_consts_for(tyre: TyreParams, tyres_per_side: float) -> tuple:
+    """Constants of ``_tyre_forces_scalar`` and the rolling resistance for one wheel (a set of
+    ``tyres_per_side`` tyres): (1/(n F_z0), μ_a, μ_b, μ_min, Kx_a, Kx_b, Kx_min, Ky_a, Ky_b, Ky_min,
+    x_peak_x, x_peak_y, C_x, C_y, E_x, E_y, −f_r, r_0), from ``testbed.tyre``'s own constants."""
+    k = _tyre_mod._constants(tyre)
+    return ((k[0] / tyres_per_side,) + k[1:] + (tyre.shape_factor_x, tyre.shape_factor_y, _tyre_mod.CURVATURE_FACTOR_X,
+                                                 _tyre_mod.CURVATURE_FACTOR_Y, -tyre.rolling_resistance,
+                                                 tyre.rolling_radius_m))
+
+
+def _tyre_forces_scalar(fz_set_n: float, kappa: float, tan_alpha: float, k: tuple) -> tuple[float, float]:
+    """``testbed.tyre.tyre_forces`` for one wheel in scalar maths (the per-step hot path): the same
+    equations, constants and order of operations; ``fz_set_n`` ≥ 0 the set's load, ``tan_alpha`` the
+    tangent of the slip angle already clipped to ±tan(1.5); ``k`` the wheel's ``_scalar_constants``
+    tuple. Returns (F_x, F_y) (N) in the wheel heading frame. ``tests/test_reference_run.py`` pins it
+    against ``tyre_forces`` over loads, slips and the floors and clips."""
+    (iv, mu_a, mu_b, mu_min, kx_a, kx_b, kx_min, ky_a, ky_b, ky_min, xpx, xpy, Cx, Cy, Ex, Ey) = k[:16]
+    r = fz_set_n * iv                               # per-tyre load / F_z0
+    mu = mu_a - mu_b * r
+    if mu < mu_min:
+        mu = mu_min
+    kx = kx_a - kx_b * r
+    ky = ky_a - ky_b * r
+    bx = (kx if kx > kx_min else kx_min) / (Cx * mu)
+    by = (ky if ky > ky_min else ky_min) / (Cy * mu)
+    d = mu * fz_set_n
+    tap = math.tan(xpy / by)
+    rho = math.hypot(kappa * (bx / xpx), tan_alpha / tap)
+    xs = rho * xpx
+    atan = math.atan
+    sx = (math.sin(Cx * atan(xs if Ex == 0.0 else xs - Ex * (xs - atan(xs)))) / xs) if xs > 1e-8 else Cx
+    fx = kappa * d * bx * sx
+    qq = rho * tap
+    aeq = atan(qq)
+    sec = aeq / qq if qq > 1e-8 else 1.0
+    xa = by * aeq
+    sy = (math.sin(Cy * atan(xa if Ey == 0.0 else xa - Ey * (xa - atan(xa)))) / xa) if xa > 1e-8 else Cy
+    return fx, tan_alpha * d * by * sy * sec
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -225,7 +247,8 @@ def _wrap(a: float) -> float:
 def _sides(unit: str) -> tuple[list[int], list[int]]:
     """(right, left) wheel slots of a unit's LLT, in ``testbed.truth``'s axle order."""
     ws = UNIT_WHEELS[unit]
-    return ([WHEEL_NAMES.index(w) for w in ws if w.endswith("_r")], [WHEEL_NAMES.index(w) for w in ws if w.endswith("_l")])
+    return ([WHEEL_NAMES.index(w) for w in ws if w.endswith("_r")],
+            [WHEEL_NAMES.index(w) for w in ws if w.endswith("_l")])
 
 
 _A_R, _A_L = _sides("tractor")
@@ -684,22 +707,13 @@ class Simulator:
 
     def _scalar_constants(self) -> None:
         """Per-wheel constants of the scalar hot path (``step``), built once from the parameters."""
-        from . import tyre as _ty
         v = self.vehicle
         axle_of = {w: a for a in v.axles for w in a.wheel_names}
         self._wl = [int(x) for x in self._wheel_links]
         self._slot_of_link = {lk: i for i, lk in enumerate(self._wl)}
         self._re_l = self._r_e.tolist()
-        consts = []
-        for i, w in enumerate(WHEEL_NAMES):
-            t = axle_of[w].tyre
-            k = _ty._constants(t)
-            # (F_z/F_z0 per set load, μ_a, μ_b, μ_min, Kx_a, Kx_b, Kx_min, Ky_a, Ky_b, Ky_min, x_peak_x, x_peak_y,
-            #  C_x, C_y, E_x, E_y, −f_r, r_0 of the rolling resistance)
-            consts.append((k[0] / float(self._n_tyres[i]),) + k[1:] + (
-                t.shape_factor_x, t.shape_factor_y, _ty.CURVATURE_FACTOR_X, _ty.CURVATURE_FACTOR_Y,
-                -t.rolling_resistance, t.rolling_radius_m))
-        self._tyre_consts = consts
+        self._tyre_consts = [_tyre_consts_for(axle_of[w].tyre, float(self._n_tyres[i]))
+                             for i, w in enumerate(WHEEL_NAMES)]
         self._is_drive = [i in set(self._drive_slots.tolist()) for i in range(10)]
         self._n_drive = len(self._drive_slots)
         self._reaction_row = [int(np.argmax(self._reaction_map[:, i])) for i in range(10)]
@@ -748,7 +762,8 @@ class Simulator:
         Scalar Python on PyBullet's tuples, wheel by wheel (numpy's per-call overhead on 10-element
         arrays cost more than the maths); the equations, their order and every constant are those of
         ``testbed.tyre.tyre_forces``, ``rolling_resistance_torque_nm``, ``slips`` and
-        ``testbed.suspension`` (``tests/test_sim.py`` pins the equality)."""
+        ``testbed.suspension`` (``tests/test_reference_run.py`` pins the tyre forces against
+        ``tyre_forces`` and a whole run against the numpy implementation it replaced)."""
         c, b, dt = self.client, self.body, self.dt_s
         steer_rad = float(steer_rad)
         drive = float(drive_torque_total_nm)
@@ -768,7 +783,7 @@ class Simulator:
         if not spring:
             fz, mx, my = self._contact_sums()
         wl, consts, re_l, is_drive, rows = self._wl, self._tyre_consts, self._re_l, self._is_drive, self._reaction_row
-        atan, sin, tan, hypot, tanh, atan2 = math.atan, math.sin, math.tan, math.hypot, math.tanh, math.atan2
+        hypot, tanh = math.hypot, math.tanh
         v_min = SLIP_V_MIN_MPS
         ta_max = self._tan_alpha_max
         q_drive = drive / self._n_drive                   # open and inter-axle differentials (paper eq. 4)
@@ -809,8 +824,7 @@ class Simulator:
             fz_l[i] = f
             if not tyre_on:
                 continue
-            (iv, mu_a, mu_b, mu_min, kx_a, kx_b, kx_min, ky_a, ky_b, ky_min, xpx, xpy,
-             Cx, Cy, Ex, Ey, m_fr, r_rr) = consts[i]
+            m_fr, r_rr = consts[i][16], consts[i][17]
             # 3. tyre kinematics: heading x_t = y_w × z_W (horizontal), lateral y_t = z_W × x_t; velocity
             #    of the wheel carrier (the wheel without its spin) at the contact point
             nrm = hypot(yx, yy)
@@ -830,26 +844,7 @@ class Simulator:
                 ta = ta_max if ta > 0.0 else -ta_max
             # 4. combined-slip tyre forces (testbed.tyre.tyre_forces, per wheel)
             fzs = f if f > 0.0 else 0.0
-            r = fzs * iv
-            mu = mu_a - mu_b * r
-            if mu < mu_min:
-                mu = mu_min
-            kx = kx_a - kx_b * r
-            ky = ky_a - ky_b * r
-            bx = (kx if kx > kx_min else kx_min) / (Cx * mu)
-            by = (ky if ky > ky_min else ky_min) / (Cy * mu)
-            d = mu * fzs
-            tap = tan(xpy / by)
-            rho = hypot(kap * (bx / xpx), ta / tap)
-            xs = rho * xpx
-            sx = (sin(Cx * atan(xs if Ex == 0.0 else xs - Ex * (xs - atan(xs)))) / xs) if xs > 1e-8 else Cx
-            fx = kap * d * bx * sx
-            qq = rho * tap
-            aeq = atan(qq)
-            sec = aeq / qq if qq > 1e-8 else 1.0
-            xa = by * aeq
-            sy = (sin(Cy * atan(xa if Ey == 0.0 else xa - Ey * (xa - atan(xa)))) / xa) if xa > 1e-8 else Cy
-            fy = ta * d * by * sy * sec
+            fx, fy = _tyre_forces_scalar(fzs, kap, ta, consts[i])
             fx_l[i], fy_l[i] = fx, fy
             if f > 0.0:
                 p.applyExternalForce(b, wl[i], (fx * hx - fy * hy, fx * hy + fy * hx, f if spring else 0.0),

@@ -70,3 +70,30 @@ def test_reference_run_poses_and_events_are_reproduced(pair):
     assert result.summary["rolled_over"] is False
     assert result.summary["duration_recorded_s"] == pytest.approx(8.0, abs=1e-12)
     assert [e.time_s for e in result.events if e.kind == "phase"] == pytest.approx([0.0, 1.01, 2.93, 6.78], abs=1e-9)
+
+
+def test_scalar_tyre_forces_are_the_tyre_modules_combined_slip_law():
+    """The hot path's per-wheel tyre maths (``sim._tyre_forces_scalar``) against the vectorised
+    ``testbed.tyre.tyre_forces`` over loads from 0 to 4 F_z0 per tyre (past the μ and stiffness
+    floors), slips to ±1 and slip angles to ±1.5 rad (the clip), single and dual sets, including zero
+    slip (the secant limits). Tolerance 1e-12 relative to the friction bound μ F_z: the only
+    differences are libm vs numpy SIMD ulps in tan, atan, sin and hypot (a few 1e-16 each)."""
+    from testbed import sim as sim_mod
+    from testbed.params import TyreParams
+    from testbed.tyre import tyre_forces
+
+    tyre = TyreParams()
+    consts = {n: sim_mod._tyre_consts_for(tyre, float(n)) for n in (1, 2)}
+    rng = np.random.default_rng(7)
+    fz = np.concatenate([[0.0, 1e-9, 1.0], rng.uniform(0.0, 8.0 * tyre.nominal_load_n, 400)])
+    kap = np.concatenate([[0.0, 0.0, 1e-12], rng.uniform(-1.0, 1.0, 400)])
+    alpha = np.concatenate([[0.0, 1e-12, 0.0], rng.uniform(-1.6, 1.6, 400)])
+    kap[::7], alpha[::11] = 0.0, 0.0                          # pure-slip cases
+    for n in (1, 2):
+        fx_ref, fy_ref = tyre_forces(fz, kap, alpha, tyre, n)
+        ta = np.tan(np.clip(alpha, -1.5, 1.5))
+        got = np.array([sim_mod._tyre_forces_scalar(float(f), float(k), float(t), consts[n])
+                        for f, k, t in zip(fz, kap, ta)])
+        bound = 1.2 * tyre.friction_peak * fz + 1.0       # ≥ μ(F_z) F_z (μ ≤ 1.09 μ_peak at zero load)
+        assert np.all(np.abs(got[:, 0] - fx_ref) <= 1e-12 * bound)
+        assert np.all(np.abs(got[:, 1] - fy_ref) <= 1e-12 * bound)
