@@ -183,6 +183,23 @@ def run_estimator(estimator: Estimator, samples: pd.DataFrame | Iterable[Mapping
     Columns: ``time_s`` and, for each signal ``s`` in ``ESTIMATE_SIGNALS``, ``s``, ``s_valid`` and
     ``s_var`` (unprefixed; the caller prefixes with the estimator's name).
     """
+    with _one_blas_thread():
+        return _run(estimator, samples)
+
+
+def _one_blas_thread():
+    """Run estimators on one BLAS thread: the numbers must not depend on how many threads the host's
+    BLAS happens to use (campaign workers, replay and a user's process then agree bit for bit)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency; degrade to the host's setting
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _run(estimator: Estimator, samples) -> pd.DataFrame:
     estimator.reset()
     if isinstance(samples, pd.DataFrame):
         records = samples.to_dict("records")
