@@ -79,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--logs", help="campaign folder of recorded logs to replay (fast path)")
     g.add_argument("--estimator", action="append", default=None, metavar="NAME",
                    help="estimator to evaluate (repeatable); default: those in the baseline")
+    g.add_argument("--metric", action="append", default=None, metavar="NAME",
+                   help="gate only this metric (repeatable, e.g. rms); default: every metric")
     g.add_argument("--update", action="store_true", help="write a new baseline instead of comparing")
     g.add_argument("--workers", type=int, default=None, help="local worker processes when simulating")
 

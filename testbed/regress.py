@@ -251,12 +251,23 @@ def _verdict(old: float, new: float, pol: Mapping[str, Any]) -> tuple[str, float
     return "unchanged", worse_by, tol
 
 
-def compare(baseline: Baseline, metrics: pd.DataFrame, runs: Iterable[Mapping[str, Any]]) -> GateResult:
+def compare(baseline: Baseline, metrics: pd.DataFrame, runs: Iterable[Mapping[str, Any]], *,
+            only_metrics: Sequence[str] | None = None) -> GateResult:
     """Compare an evaluation (tidy ``metrics`` of ``runs``) with ``baseline``.
 
-    Raises ``GateError`` if the evaluated runs are not the baseline's runs (compared by configuration,
-    estimator lists aside)."""
+    ``only_metrics`` restricts the gate to those metric names (e.g. ``["rms", "peak_error"]``); by
+    default every metric is gated. Raises ``GateError`` if the evaluated runs are not the baseline's
+    runs (compared by configuration, estimator lists aside), or a named metric is unknown."""
     _check_metrics_table(metrics, "evaluation")
+    if only_metrics:
+        known = set(baseline.metrics["metric"])
+        unknown = sorted(set(only_metrics) - known)
+        if unknown:
+            raise GateError(f"unknown metric {unknown[0]!r}; the baseline has {', '.join(sorted(known))}")
+        metrics = metrics[metrics["metric"].isin(only_metrics)]
+        baseline = Baseline(runs=baseline.runs, estimators=baseline.estimators,
+                            metrics=baseline.metrics[baseline.metrics["metric"].isin(only_metrics)],
+                            tolerances=baseline.tolerances, versions=baseline.versions, source=baseline.source)
     now_runs = sorted((_run_key(r) for r in runs), key=lambda d: json.dumps(d, sort_keys=True))
     base_runs = sorted(baseline.runs, key=lambda d: json.dumps(d, sort_keys=True))
     if now_runs != base_runs:
@@ -425,7 +436,7 @@ def evaluate_logs(logs: str | os.PathLike, estimators: Sequence[str] | None) -> 
 
 def gate(baseline: str | os.PathLike, *, campaign: str | os.PathLike | None = None,
          logs: str | os.PathLike | None = None, estimators: Sequence[str] | None = None,
-         workers: int | None = None) -> GateResult:
+         workers: int | None = None, only_metrics: Sequence[str] | None = None) -> GateResult:
     """The gate as a function (the pytest helper and the CLI call this)."""
     if (campaign is None) == (logs is None):
         raise GateError("give exactly one of campaign= or logs=")
@@ -435,7 +446,7 @@ def gate(baseline: str | os.PathLike, *, campaign: str | os.PathLike | None = No
         metrics, runs, _ = evaluate_campaign(campaign, ests, workers=workers)
     else:
         metrics, runs = evaluate_logs(logs, ests)
-    return compare(base, metrics, runs)
+    return compare(base, metrics, runs, only_metrics=only_metrics)
 
 
 def cli_regress(args) -> int:
@@ -465,6 +476,6 @@ def cli_regress(args) -> int:
         metrics, runs, _ = evaluate_campaign(args.campaign, ests, workers=args.workers, progress=True)
     else:
         metrics, runs = evaluate_logs(args.logs, ests)
-    result = compare(base, metrics, runs)
+    result = compare(base, metrics, runs, only_metrics=getattr(args, "metric", None))
     print(result.format())
     return 0 if result.passed else 1

@@ -78,14 +78,20 @@ def test_cli_exit_status_and_table(smoke_logs):
 
 
 def test_improvement_passes_and_is_reported(smoke_logs, tmp_path):
-    # A baseline made from the degraded estimator; the real kamnik2003 is then an improvement.
-    metrics, runs = evaluate_logs(smoke_logs, ["degraded:BiasedKamnik2003"])
+    # A baseline made from a noisier copy; the real kamnik2003 is then an improvement.
+    metrics, runs = evaluate_logs(smoke_logs, ["degraded:NoisyKamnik2003"])
     worse = tmp_path / "worse.json"
     save_baseline(make_baseline(metrics, runs, ["kamnik2003"]), worse)
-    r = gate(worse, logs=smoke_logs, estimators=["kamnik2003"])
-    assert r.passed
+    # On the error metrics the real estimator is better. (Not on every metric: the noisy copy crosses
+    # warning thresholds earlier and wins some lead times - which the gate would report.)
+    error_metrics = ["rms", "rms_high", "peak_error"]
+    r = gate(worse, logs=smoke_logs, estimators=["kamnik2003"], only_metrics=error_metrics)
+    assert r.passed, r.format()
     assert ("llt_b", "rms") in set(zip(r.improved["signal"], r.improved["metric"]))
+    assert set(r.table["metric"]) <= set(error_metrics)
     assert "IMPROVED" in r.format()
+    with pytest.raises(GateError, match="unknown metric 'rmse'"):
+        gate(worse, logs=smoke_logs, only_metrics=["rmse"])
 
 
 def test_update_writes_a_baseline_that_then_passes(smoke_logs, tmp_path):

@@ -19,3 +19,19 @@ class BiasedKamnik2003(Kamnik2003):
 
 class NotAnEstimator:
     """Has neither ``step`` nor ``name``: resolving it must fail in one line."""
+
+
+class NoisyKamnik2003(Kamnik2003):
+    """``kamnik2003`` with ±0.1 alternating on LLT_B: zero-mean, so unlike a bias it cannot happen to
+    cancel an error of the real estimator; every r.m.s. grows (by about sqrt(rms² + 0.01) − rms)."""
+
+    name = "kamnik2003"
+
+    def reset(self):
+        super().reset()
+        self._sign = 1.0
+
+    def step(self, sample):
+        est = super().step(sample)
+        self._sign = -self._sign
+        return replace(est, llt_b=est.llt_b + 0.1 * self._sign)
