@@ -590,12 +590,24 @@ def _threshold(model: RollPlaneModel, solve, unit: str, level: float, sign: floa
             break
         p, st_lo = p_next, st
     p_hi = p_next
-    cache = {"x": st_lo.x}
+    solved = [(p, st_lo.x)]      # (load parameter, solution) on the stable branch, as guesses
 
     def root_fun(q: float) -> float:
-        s = solve(q, cache["x"])
-        cache["x"] = s.x
-        return g(s)
+        # Start from the nearest solved point below q (the branch the bracket came up along); a guess
+        # from past the lift can land the solver on no equilibrium at all.
+        below = [item for item in solved if item[0] <= q]
+        guesses = [max(below, key=lambda it: it[0])[1]] if below else []
+        guesses.append(st_lo.x)
+        for guess in guesses:
+            try:
+                s = solve(q, guess)
+            except RollPlaneError:
+                continue
+            solved.append((q, s.x))
+            return g(s)
+        # No equilibrium at q: the unit has tipped over (the branch folds before the level is reached),
+        # which is past the threshold; brentq then converges on the fold.
+        return 1.0
 
     return optimize.brentq(root_fun, p, p_hi, xtol=1e-12, rtol=1e-12)
 
