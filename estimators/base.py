@@ -16,7 +16,7 @@ import abc
 import importlib
 import math
 from dataclasses import dataclass
-from typing import Callable, ClassVar, Iterable, Mapping
+from typing import ClassVar, Iterable, Mapping
 
 import numpy as np
 import pandas as pd

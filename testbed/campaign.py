@@ -79,10 +79,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-import numpy as np
 import pandas as pd
 
-from .config import MANOEUVRES, SENSOR_PROFILES, ConfigError, RunConfig
+from .config import MANOEUVRES, SENSOR_PROFILES, ConfigError, RunConfig, jsonable
 from .metrics import METRIC_COLUMNS, SIGNALS, run_info_from, run_metrics
 from .params import LOADINGS
 
@@ -352,27 +351,8 @@ def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") ->
         raise
 
 
-def _jsonable(obj: Any) -> Any:
-    """JSON-ready copy: numpy scalars to Python, tuples to lists, non-finite floats to None."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [_jsonable(v) for v in obj.tolist()]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if obj is None or isinstance(obj, (bool, int, float, str)):
-        return obj
-    if hasattr(obj, "__dict__"):
-        return _jsonable(vars(obj))
-    return str(obj)
-
-
 def _write_json(path: Path, doc: Mapping[str, Any]) -> None:
-    text = json.dumps(_jsonable(doc), indent=1, allow_nan=False) + "\n"
+    text = json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n"
     _atomic_write(path, lambda f: f.write(text), mode="w")
 
 

@@ -24,6 +24,7 @@ __all__ = [
     "SENSOR_PROFILES",
     "MANOEUVRES",
     "DEFAULT_ESTIMATORS",
+    "jsonable",
 ]
 
 SENSOR_PROFILES = ("ideal", "realistic")
@@ -218,3 +219,24 @@ class RunResult:
     estimates: dict[str, pd.DataFrame]
     events: list[Event]
     summary: dict[str, Any]
+
+
+def jsonable(obj: Any) -> Any:
+    """A JSON-ready copy: numpy scalars and arrays to Python, tuples to lists, non-finite floats to
+    ``None`` (JSON has no NaN), objects by their ``__dict__``; anything else by ``str``. Used by every
+    file writer (summaries, run records, validation reports)."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    if hasattr(obj, "__dict__"):
+        return jsonable(vars(obj))
+    return str(obj)

@@ -564,7 +564,7 @@ def _threshold(model: RollPlaneModel, solve, unit: str, level: float, sign: floa
     attr = {"trailer": "llt_b", "tractor": "llt_a"}[unit]
     target = min(level, 1.0 - 1e-9)            # LLT saturates at exactly 1 after lift
     g = lambda st: sign * getattr(st, attr) - target  # noqa: E731
-    p_lo, st_lo = 0.0, solve(0.0, None)
+    st_lo = solve(0.0, None)
     if g(st_lo) >= 0:
         raise RollPlaneError(f"{attr} is already at the level {level} with no lateral load")
     step = hi / 40

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from estimators.base import SAMPLE_FIELDS, estimator_label, resolve_estimator, run_estimator
-from .config import DEFAULT_ESTIMATORS, ConfigError, Event, RunConfig, RunResult
+from .config import DEFAULT_ESTIMATORS, ConfigError, Event, RunConfig, RunResult, jsonable
 from .driver import PathFollower, SpeedController
 from .manoeuvres import build_path
 from .metrics import rms_error
@@ -243,19 +243,7 @@ def _row(t: float, st: SimState, steer: float, torque: float, path_error: float,
 
 def summary_json(summary: dict) -> str:
     """The summary as JSON (numpy scalars converted; NaN written as null)."""
-    def conv(o):
-        if isinstance(o, dict):
-            return {str(k): conv(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [conv(v) for v in o]
-        if isinstance(o, (np.floating, float)):
-            return float(o) if math.isfinite(o) else None
-        if isinstance(o, np.integer):
-            return int(o)
-        if isinstance(o, np.bool_):
-            return bool(o)
-        return o
-    return json.dumps(conv(summary), indent=2, sort_keys=True)
+    return json.dumps(jsonable(summary), indent=2, sort_keys=True)
 
 
 def cli_simulate(args) -> int:

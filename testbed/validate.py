@@ -37,6 +37,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from . import rollplane
+from .config import jsonable
 from .params import G_MPS2, LOADINGS, WHEEL_NAMES, VehicleParams, default_vehicle
 
 __all__ = [
@@ -146,20 +147,8 @@ class ValidationReport:
             return {k: (float(v) if v is not None and math.isfinite(float(v)) else None) for k, v in d.items()}
         return {"checks": [c.to_dict() for c in self.checks], "srt_g": clean(self.srt_g),
                 "srt_model_g": clean(self.srt_model_g), "srt_steady_model_g": clean(self.srt_steady_model_g),
-                "ssf": clean(self.ssf), "details": _jsonable(self.details), "wall_time_s": self.wall_time_s,
+                "ssf": clean(self.ssf), "details": jsonable(self.details), "wall_time_s": self.wall_time_s,
                 "passed": self.passed}
-
-
-def _jsonable(x):
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
 
 
 def _le(name: str, value: float, limit: float, fmt: str = ".4g") -> Check:
