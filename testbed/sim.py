@@ -60,7 +60,42 @@ import tempfile
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+
+
+def _import_pybullet_quietly():
+    """``import pybullet`` without the "pybullet build time" banner its C module leaves in C's stdio
+    buffer (flushed at exit: one stray line per campaign worker). Only the banner is swallowed: the
+    buffer is flushed while the output goes to /dev/null; a failed import still raises normally."""
+    import ctypes
+    import os
+    import sys
+
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        libc = ctypes.CDLL(None)
+        libc.fflush(None)
+        saved = (os.dup(1), os.dup(2))
+    except (OSError, ValueError, AttributeError):
+        import pybullet
+
+        return pybullet
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        import pybullet
+
+        libc.fflush(None)
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+    return pybullet
+
+
+p = _import_pybullet_quietly()
 
 from . import tyre as _tyre_mod
 from .params import G_MPS2, WHEEL_NAMES, TyreParams, VehicleParams
