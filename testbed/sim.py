@@ -99,6 +99,7 @@ p = _import_pybullet_quietly()
 
 from . import tyre as _tyre_mod
 from .params import G_MPS2, WHEEL_NAMES, TyreParams, VehicleParams
+from .suspension import fifth_wheel_roll_torque_nm, open_differential_torques_nm, roll_spring_torque_nm
 from .truth import UNIT_WHEELS
 from .urdf_gen import (AXLE_LINKS, BOGIE_LINKS, FIFTH_WHEEL_JOINTS, ROLL_JOINTS, SPIN_JOINTS, STEER_JOINTS, TRACTOR_LINK,
                        TRAILER_LINK, WHEEL_LINKS, build_model, imu_position_V_m, urdf_xml)
@@ -751,10 +752,10 @@ class Simulator:
                              for i, w in enumerate(WHEEL_NAMES)]
         self._is_drive = [i in set(self._drive_slots.tolist()) for i in range(10)]
         self._n_drive = len(self._drive_slots)
+        # every drive wheel's share of the total drive torque (the same for all: open differentials)
+        self._drive_share = float(open_differential_torques_nm(1.0, self._n_drive)[0])
         self._reaction_row = [int(np.argmax(self._reaction_map[:, i])) for i in range(10)]
         self._k_roll_l, self._c_roll_l = self._k_roll.tolist(), self._c_roll.tolist()
-        fw = v.fifth_wheel
-        self._fw_consts = (fw.roll_stiffness_nm_per_rad, fw.roll_lash_rad, fw.roll_damping_nms_per_rad)
         self._tan_alpha_max = math.tan(1.5)            # tyre_forces clips α to ±1.5 rad
         # spring contact: per wheel ((offset along the spin axis, r_0, k, c) per collider sphere)
         self._spheres = [tuple((float(self._sph_off[i, j]), float(self._sph_r[i, 0]), float(self._sph_k[i, 0]),
@@ -821,7 +822,7 @@ class Simulator:
         hypot, tanh = math.hypot, math.tanh
         v_min = SLIP_V_MIN_MPS
         ta_max = self._tan_alpha_max
-        q_drive = drive / self._n_drive                   # open and inter-axle differentials (paper eq. 4)
+        q_drive = drive * self._drive_share              # open and inter-axle differentials (paper eq. 4)
         react = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]   # tractor, drive bogie, trailer bogie
         forces: list[float] = []
         fz_l, fx_l, fy_l = [0.0] * 10, [0.0] * 10, [0.0] * 10
@@ -910,11 +911,8 @@ class Simulator:
         n_ax = self._n_axles
         kr, cr = self._k_roll_l, self._c_roll_l
         for a in range(n_ax):
-            phi, phid = js[10 + a][0], js[10 + a][1]
-            forces.append(-kr[a] * phi - cr[a] * phid)
-        kc, lash, cc = self._fw_consts
-        phi, phid = js[10 + n_ax][0], js[10 + n_ax][1]
-        forces.append(-kc * (phi - min(max(phi, -lash), lash)) - cc * phid)
+            forces.append(roll_spring_torque_nm(js[10 + a][0], js[10 + a][1], kr[a], cr[a]))
+        forces.append(fifth_wheel_roll_torque_nm(js[10 + n_ax][0], js[10 + n_ax][1], self.vehicle.fifth_wheel))
         if tyre_on:
             p.setJointMotorControlArray(b, self._torque_joints, p.TORQUE_CONTROL, forces=forces, physicsClientId=c)
         else:   # static friction: the spin joints keep their brake motors

@@ -26,8 +26,11 @@ __all__ = ["roll_spring_torque_nm", "fifth_wheel_roll_torque_nm", "lash_excess_r
 def roll_spring_torque_nm(phi_rel_rad, phi_rel_rate_radps, stiffness_nm_per_rad, damping_nms_per_rad):
     """Suspension roll torque on the axle about its roll joint: −K φ_rel − C φ̇_rel (N m).
 
-    All arguments broadcast (typically (n_axles,) arrays).
+    All arguments broadcast (typically (n_axles,) arrays); plain floats (the simulator's per-step
+    scalars) skip numpy.
     """
+    if isinstance(phi_rel_rad, float) and isinstance(phi_rel_rate_radps, float):
+        return -stiffness_nm_per_rad * phi_rel_rad - damping_nms_per_rad * phi_rel_rate_radps
     return (-np.asarray(stiffness_nm_per_rad, dtype=float) * np.asarray(phi_rel_rad, dtype=float)
             - np.asarray(damping_nms_per_rad, dtype=float) * np.asarray(phi_rel_rate_radps, dtype=float))
 
