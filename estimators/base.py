@@ -31,6 +31,7 @@ __all__ = [
     "register",
     "registry",
     "resolve_estimator",
+    "build_estimators",
     "run_estimator",
     "ESTIMATE_SIGNALS",
 ]
@@ -171,10 +172,23 @@ def resolve_estimator(spec: str) -> type[Estimator]:
                          f"(subclass estimators.Estimator, or give it a 'name' and a step(sample) method)")
 
 
-def estimator_label(cls: type[Estimator], spec: str) -> str:
-    """Column-name prefix for an estimator: its ``name`` (plug-ins may reuse a built-in's name, so the
-    caller should reject duplicates)."""
-    return getattr(cls, "name", spec)
+def build_estimators(specs: Iterable[str], dt_s: float) -> dict[str, Estimator]:
+    """Resolve every spec (``resolve_estimator``) and build it as every run does: default nominal
+    parameters (the paper's Table 2) and the sample period ``dt_s``. Keyed by the estimator's ``name``,
+    in the order given; two specs whose classes share a name raise ``EstimatorError``.
+
+    The one place estimators are constructed for a run, so that simulating and replaying a log build
+    them alike (and give identical numbers)."""
+    classes: dict[str, tuple[str, type[Estimator]]] = {}
+    for spec in specs:
+        cls = resolve_estimator(spec)
+        name = getattr(cls, "name", spec)
+        if name in classes:
+            raise EstimatorError(f"estimators {classes[name][0]!r} and {spec!r} both call themselves {name!r}")
+        classes[name] = (spec, cls)
+    from .nominal import NominalParams
+
+    return {name: cls(NominalParams(), dt_s=dt_s) for name, (_, cls) in classes.items()}
 
 
 def run_estimator(estimator: Estimator, samples: pd.DataFrame | Iterable[Mapping[str, float]]) -> pd.DataFrame:

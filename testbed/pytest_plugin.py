@@ -32,17 +32,8 @@ def llt_gate(request):
 
     def _gate(baseline, *, logs=None, campaign=None, estimators=None, update=False, workers=None):
         if update or force_update:
-            if campaign is not None:
-                metrics, runs, name = regress.evaluate_campaign(campaign, estimators, workers=workers)
-                source = {"campaign": str(campaign), "name": name}
-            elif logs is not None:
-                metrics, runs = regress.evaluate_logs(logs, estimators)
-                source = {"logs": str(logs)}
-            else:
-                raise regress.GateError("give exactly one of campaign= or logs=")
-            b = regress.make_baseline(metrics, runs, sorted(set(metrics["estimator"].unique()) - {regress.TRUTH}), source=source)
-            regress.save_baseline(b, baseline)
-            return regress.compare(b, metrics, runs)
+            return regress.update_baseline(baseline, campaign=campaign, logs=logs, estimators=estimators,
+                                           workers=workers)[1]
         return regress.gate(baseline, campaign=campaign, logs=logs, estimators=estimators, workers=workers)
 
     return _gate

@@ -42,6 +42,7 @@ __all__ = [
     "load_baseline",
     "save_baseline",
     "gate",
+    "update_baseline",
     "cli_regress",
 ]
 
@@ -434,48 +435,55 @@ def evaluate_logs(logs: str | os.PathLike, estimators: Sequence[str] | None) -> 
     return metrics, runs
 
 
-def gate(baseline: str | os.PathLike, *, campaign: str | os.PathLike | None = None,
-         logs: str | os.PathLike | None = None, estimators: Sequence[str] | None = None,
-         workers: int | None = None, only_metrics: Sequence[str] | None = None) -> GateResult:
-    """The gate as a function (the pytest helper and the CLI call this)."""
+def _evaluate(campaign, logs, estimators, workers, progress) -> tuple[pd.DataFrame, list[dict], dict]:
+    """(metrics, run configurations, source) of a campaign (simulated) or of recorded logs (replayed)."""
     if (campaign is None) == (logs is None):
         raise GateError("give exactly one of campaign= or logs=")
+    if campaign is not None:
+        metrics, runs, name = evaluate_campaign(campaign, estimators, workers=workers, progress=progress)
+        return metrics, runs, {"campaign": str(campaign), "name": name}
+    metrics, runs = evaluate_logs(logs, estimators)
+    return metrics, runs, {"logs": str(logs)}
+
+
+def gate(baseline: str | os.PathLike, *, campaign: str | os.PathLike | None = None,
+         logs: str | os.PathLike | None = None, estimators: Sequence[str] | None = None,
+         workers: int | None = None, only_metrics: Sequence[str] | None = None,
+         progress: bool = False) -> GateResult:
+    """The gate as a function (the pytest fixture and the CLI call this): evaluate ``estimators``
+    (default: the baseline's) and compare with ``baseline``."""
     base = load_baseline(baseline)
     ests = list(estimators) if estimators else list(base.estimators)
-    if campaign is not None:
-        metrics, runs, _ = evaluate_campaign(campaign, ests, workers=workers)
-    else:
-        metrics, runs = evaluate_logs(logs, ests)
+    metrics, runs, _ = _evaluate(campaign, logs, ests, workers, progress)
     return compare(base, metrics, runs, only_metrics=only_metrics)
 
 
+def update_baseline(baseline: str | os.PathLike, *, campaign: str | os.PathLike | None = None,
+                    logs: str | os.PathLike | None = None, estimators: Sequence[str] | None = None,
+                    workers: int | None = None, progress: bool = False) -> tuple[Baseline, GateResult]:
+    """Evaluate and write the result as the new ``baseline`` (keeping the tolerances of the baseline it
+    replaces, if one is there and readable). Returns the baseline and its own comparison (all unchanged)."""
+    metrics, runs, source = _evaluate(campaign, logs, estimators, workers, progress)
+    old_tol = None
+    if Path(baseline).is_file():
+        try:
+            old_tol = load_baseline(baseline).tolerances
+        except GateError:
+            old_tol = None
+    est_names = sorted(set(metrics["estimator"].unique()) - {TRUTH})
+    b = make_baseline(metrics, runs, est_names, source=source, tolerances=old_tol)
+    save_baseline(b, baseline)
+    return b, compare(b, metrics, runs)
+
+
 def cli_regress(args) -> int:
-    ests = args.estimator
+    src = {"campaign": args.campaign, "logs": args.logs, "estimators": args.estimator,
+           "workers": args.workers, "progress": True}
     if args.update:
-        if args.campaign:
-            metrics, runs, name = evaluate_campaign(args.campaign, ests, workers=args.workers, progress=True)
-            source = {"campaign": str(args.campaign), "name": name}
-        else:
-            metrics, runs = evaluate_logs(args.logs, ests)
-            source = {"logs": str(args.logs)}
-        est_names = sorted(set(metrics["estimator"].unique()) - {TRUTH})
-        old_tol = None
-        if Path(args.baseline).is_file():
-            try:
-                old_tol = load_baseline(args.baseline).tolerances
-            except GateError:
-                old_tol = None
-        b = make_baseline(metrics, runs, est_names, source=source, tolerances=old_tol)
-        save_baseline(b, args.baseline)
-        print(f"wrote baseline {args.baseline}: {len(runs)} runs, estimators {', '.join(est_names)}, "
+        b, _ = update_baseline(args.baseline, **src)
+        print(f"wrote baseline {args.baseline}: {len(b.runs)} runs, estimators {', '.join(b.estimators)}, "
               f"{len(b.metrics)} metric rows")
         return 0
-    base = load_baseline(args.baseline)
-    ests = ests or list(base.estimators)
-    if args.campaign:
-        metrics, runs, _ = evaluate_campaign(args.campaign, ests, workers=args.workers, progress=True)
-    else:
-        metrics, runs = evaluate_logs(args.logs, ests)
-    result = compare(base, metrics, runs, only_metrics=getattr(args, "metric", None))
+    result = gate(args.baseline, only_metrics=getattr(args, "metric", None), **src)
     print(result.format())
     return 0 if result.passed else 1

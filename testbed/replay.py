@@ -10,7 +10,7 @@ inputs as ``testbed.campaign``, so replaying a campaign's logs with its estimato
 ``metrics.csv`` exactly, row for row.
 
 Estimators default to those recorded in each log's configuration; ``--estimator`` replaces them for
-every log. Each estimator is built as the simulator builds it (``make_estimator``): nominal parameters
+every log. Each estimator is built as the simulator builds it (``make_estimators``): nominal parameters
 (Table 2) and ``dt_s = 1 / estimator_rate_hz``.
 """
 
@@ -25,7 +25,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from estimators.base import resolve_estimator, run_estimator
+from estimators.base import build_estimators, run_estimator
 
 from .config import RunConfig
 from .mcap_log import LoggedRun, LogError, read_run_log
@@ -35,7 +35,7 @@ __all__ = [
     "ReplayError",
     "ReplayOutcome",
     "log_paths",
-    "make_estimator",
+    "make_estimators",
     "replay_run",
     "replay_logs",
     "replay",
@@ -101,33 +101,22 @@ def _campaign_order(folder: Path) -> list[str]:
         return []
 
 
-def make_estimator(spec: str, config: RunConfig):
-    """The estimator ``spec`` (a built-in name or ``package.module:Class``) for a run of ``config``:
-    default nominal parameters and ``dt_s = 1 / estimator_rate_hz``."""
-    cls = resolve_estimator(spec)
-    return cls(dt_s=1.0 / config.estimator_rate_hz)
+def make_estimators(specs: Sequence[str], config: RunConfig) -> dict:
+    """The estimators ``specs`` for a run of ``config``, built exactly as the simulator builds them
+    (``estimators.build_estimators``: nominal parameters, ``dt_s = 1 / estimator_rate_hz``)."""
+    return build_estimators(specs, dt_s=1.0 / config.estimator_rate_hz)
 
 
 def _resolve_all(specs: Sequence[str]) -> None:
-    """Every spec resolves and names a distinct estimator; else ``EstimatorError`` / ``ReplayError``."""
-    names: dict[str, str] = {}
-    for spec in specs:
-        cls = resolve_estimator(spec)
-        name = getattr(cls, "name", spec)
-        if name in names:
-            raise ReplayError(f"estimators {names[name]!r} and {spec!r} both call themselves {name!r}")
-        names[name] = spec
+    """Every spec resolves and names a distinct estimator; else ``EstimatorError``."""
+    build_estimators(specs, dt_s=1.0)
 
 
 def replay_run(logged: LoggedRun, estimators: Sequence[str] | None = None) -> pd.DataFrame:
     """Tidy metrics of one logged run with ``estimators`` (default: those of its configuration)."""
     specs = list(logged.config.estimators if estimators is None else estimators)
-    _resolve_all(specs)
-    estimates = {}
-    for spec in specs:
-        est = make_estimator(spec, logged.config)
-        name = getattr(est, "name", spec)
-        estimates[name] = run_estimator(est, logged.samples)
+    estimates = {name: run_estimator(est, logged.samples)
+                 for name, est in make_estimators(specs, logged.config).items()}
     return run_metrics(run_info_from(logged.config, logged.summary), logged.samples, estimates)
 
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from estimators.base import SAMPLE_FIELDS, estimator_label, resolve_estimator, run_estimator
+from estimators.base import SAMPLE_FIELDS, build_estimators, run_estimator
 from .config import DEFAULT_ESTIMATORS, ConfigError, Event, RunConfig, RunResult, jsonable
 from .driver import PathFollower, SpeedController
 from .manoeuvres import build_path
@@ -114,13 +114,7 @@ def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact
     dt_out = out_stride * dt
 
     # --- estimators first: a bad name fails before any simulation ------------------------------
-    est_classes = []
-    for spec in config.estimators:
-        cls = resolve_estimator(spec)
-        label = estimator_label(cls, spec)
-        if any(label == lab for lab, _ in est_classes):
-            raise ConfigError(f"two estimators share the name {label!r}")
-        est_classes.append((label, cls))
+    built = build_estimators(config.estimators, dt_s=1.0 / config.estimator_rate_hz)
 
     path = build_path(config.manoeuvre, v0, config.duration_s, config.settle_s, config.manoeuvre_params)
     tr = veh.tractor
@@ -195,12 +189,9 @@ def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact
     poses = pd.DataFrame(pose_rows, columns=["time_s", *(f"{lk}_{f}" for lk in DRAWN_LINKS for f in POSE_FIELDS)])
     samples = timeseries.iloc[::est_every][[*SAMPLE_FIELDS, "llt_a_true", "llt_b_true"]].reset_index(drop=True)
 
-    from estimators.nominal import NominalParams  # local: only needed when estimators run
-
     estimates: dict[str, pd.DataFrame] = {}
     rms: dict[str, dict[str, float | None]] = {}
-    for label, cls in est_classes:
-        est = cls(NominalParams(), dt_s=1.0 / config.estimator_rate_hz)
+    for label, est in built.items():
         table = run_estimator(est, samples)
         estimates[label] = table
         rms[label] = {s: _none_if_nan(rms_error(samples[f"{s}_true"].to_numpy(), table[s].to_numpy()))

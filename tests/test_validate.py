@@ -65,7 +65,17 @@ def test_full_load_tilt_srt_window(report):
     # check says so. Any other failure is a real one.
     assert not lo <= model <= hi, f"simulator SRT {check.value:.4f} g outside the window the model meets"
     assert check.deviation and "eq. 16" in check.deviation
-    assert report.passed or not all(c.passed or c.deviation for c in report.checks)
+
+
+def test_a_documented_deviation_does_not_gate_but_any_other_failure_does():
+    ok = validate.Check("a", 1.0, "<= 2", True)
+    deviation = validate.Check("b", 3.0, "<= 2", False, "the specification conflicts with the paper")
+    failure = validate.Check("c", 3.0, "<= 2", False)
+    assert validate.ValidationReport(checks=(ok, deviation), srt_g={}).passed
+    assert not validate.ValidationReport(checks=(ok, deviation, failure), srt_g={}).passed
+    table = validate.format_table(validate.ValidationReport(checks=(ok, deviation), srt_g={}))
+    assert "DEVIATION" in table and "the specification conflicts" in table
+    assert validate.ValidationReport(checks=(deviation,), srt_g={}).to_dict()["checks"][0]["passed"] is False
 
 
 def test_paper_eq16_bound_on_the_srt():
