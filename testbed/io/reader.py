@@ -86,11 +86,9 @@ class LoggedRun:
         skipped = {TOPIC_SCENE, TOPIC_TYRE_FORCES} | (set() if self._poses else {TOPIC_TF})
         known = {TOPIC_ESTIMATOR_INPUT, TOPIC_EVENTS, *(estimate_topic(n) for n in self.estimates)}
         wanted = [t for t in self.channels if t not in skipped and t not in known]
-        rows: dict[str, list[Any]] = {t: [] for t in wanted}
         try:
             reader = make_reader(io.BytesIO(self._source), decoder_factories=[DecoderFactory()])
-            for _, channel, _, msg in reader.iter_decoded_messages(topics=wanted):
-                rows[channel.topic].append(msg)
+            rows = _messages(reader, self._source, wanted)
         except Exception as exc:  # checked by read_run_log already; a damaged copy still gets one line
             raise LogError(f"{self._label}: corrupt MCAP log ({type(exc).__name__}: {_one_line(exc)})") from None
         tables: dict[str, pd.DataFrame] = {}
@@ -241,9 +239,7 @@ def _decode(reader: McapReader, data: bytes) -> _DecodedLog:
             raise LogError(f"no topic {t}")
 
     wanted = [TOPIC_ESTIMATOR_INPUT, TOPIC_EVENTS, *(estimate_topic(n) for n in names)]
-    rows: dict[str, list[Any]] = {t: [] for t in wanted}
-    for _, channel, _, msg in reader.iter_decoded_messages(topics=wanted):
-        rows[channel.topic].append(msg)
+    rows = _messages(reader, data, wanted)
     layout = json.loads(attachments["layout.json"]) if "layout.json" in attachments else None
     return _DecodedLog(
         config=config,
@@ -253,6 +249,95 @@ def _decode(reader: McapReader, data: bytes) -> _DecodedLog:
         layout=layout,
         channels=tuple(ch.topic for ch in summary.channels.values()),
     )
+
+
+def _messages(reader: McapReader, data: bytes, topics: list[str]) -> dict[str, list[Any]]:
+    """Topic -> its decoded messages in log order: through the message indexes (``_indexed_messages``),
+    or, for a log without them, by the mcap reader."""
+    summary = reader.get_summary()
+    rows = None if summary is None else _indexed_messages(data, summary, topics)
+    if rows is None:
+        rows = {t: [] for t in topics}
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=topics):
+            rows[channel.topic].append(msg)
+    return rows
+
+
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
+_OP_MESSAGE, _OP_MESSAGE_INDEX = 0x05, 0x07
+
+
+def _chunk_records(data: bytes, chunk_index: Any) -> bytes:
+    """The uncompressed records of the chunk that ``chunk_index`` points at, its CRC checked (as
+    ``mcap.reader`` does with ``validate_crcs``)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+
+    start = chunk_index.chunk_start_offset + 1 + 8  # past the chunk record's opcode and length
+    chunk = Chunk.read(
+        ReadDataStream(io.BytesIO(data[start : chunk_index.chunk_start_offset + chunk_index.chunk_length]))
+    )
+    if chunk.compression == "zstd":
+        import zstandard
+
+        raw = zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        raw = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        raw = chunk.data
+    else:
+        raise _CorruptLog(
+            f"chunk at byte {chunk_index.chunk_start_offset} has unknown compression {chunk.compression!r}"
+        )
+    if len(raw) != chunk.uncompressed_size:
+        raise _CorruptLog(f"chunk at byte {chunk_index.chunk_start_offset} is not its recorded size")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(raw) != chunk.uncompressed_crc:
+        raise _CorruptLog(f"chunk at byte {chunk_index.chunk_start_offset} fails its CRC")
+    return raw
+
+
+def _indexed_messages(data: bytes, summary: Any, topics: list[str]) -> dict[str, list[Any]] | None:
+    """The decoded messages of ``topics`` (topic -> messages in log-time order, ties in file order:
+    what ``McapReader.iter_decoded_messages(topics=...)`` yields), found through the chunks' message
+    indexes, so that only those messages are parsed (the mcap reader parses every record of every
+    chunk that holds one: replay wants 10 Hz topics out of a log of mostly 100 Hz ones). None when a
+    chunk has no message indexes (the caller then reads through ``mcap.reader``)."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    channels = {cid: ch for cid, ch in summary.channels.items() if ch.topic in topics}
+    if not summary.chunk_indexes or any(not ci.message_index_offsets for ci in summary.chunk_indexes):
+        return None
+    factory = DecoderFactory()
+    decoders = {}
+    for cid, ch in channels.items():
+        decoder = factory.decoder_for(ch.message_encoding, summary.schemas.get(ch.schema_id))
+        if decoder is None:
+            raise _CorruptLog(f"no decoder for channel {ch.topic} ({ch.message_encoding})")
+        decoders[cid] = decoder
+    found: list[tuple[int, int, int, int, bytes]] = []  # (log time, chunk start, offset, channel, payload)
+    for ci in summary.chunk_indexes:
+        mine = [(cid, off) for cid, off in ci.message_index_offsets.items() if cid in channels]
+        if not mine:
+            continue
+        raw = _chunk_records(data, ci)
+        for cid, off in mine:
+            op, length = struct.unpack_from("<BQ", data, off)
+            (index_cid, n_bytes) = struct.unpack_from("<HI", data, off + 9)
+            if op != _OP_MESSAGE_INDEX or index_cid != cid or n_bytes % 16 or 6 + n_bytes > length:
+                raise _CorruptLog(f"message index at byte {off} is damaged")
+            entries = np.frombuffer(data, dtype="<u8", count=n_bytes // 8, offset=off + 15).reshape(-1, 2)
+            for log_time, at in entries.tolist():
+                op, length, m_cid, _seq, m_time, _pub = _MESSAGE_HEAD.unpack_from(raw, at)
+                if op != _OP_MESSAGE or m_cid != cid or m_time != log_time or at + 9 + length > len(raw):
+                    raise _CorruptLog(f"message index of chunk at byte {ci.chunk_start_offset} points at no message")
+                found.append((log_time, ci.chunk_start_offset, at, cid, raw[at + 31 : at + 9 + length]))
+    found.sort(key=lambda e: e[:3])
+    rows: dict[str, list[Any]] = {t: [] for t in topics}
+    for _t, _c, _o, cid, payload in found:
+        rows[channels[cid].topic].append(decoders[cid](payload))
+    return rows
 
 
 def _table(msgs: list[Any], fields: tuple[str, ...], bools: frozenset[str] = frozenset()) -> pd.DataFrame:

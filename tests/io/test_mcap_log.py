@@ -405,3 +405,67 @@ def test_duplicate_column_names_are_refused():
     bad.timeseries = pd.concat([ts, ts[["roll_rate_trailer_radps"]]], axis=1)
     with pytest.raises(ValueError, match="2 columns named 'roll_rate_trailer_radps'"):
         write_run_log(bad, VEHICLE, io.BytesIO())
+
+
+# --- the indexed read (testbed.io.reader._indexed_messages) ------------------------------------------
+def test_indexed_read_gives_what_the_mcap_reader_gives_on_every_topic(log_bytes):
+    """Through the message indexes, only the wanted messages are parsed; the result must be the mcap
+    reader's own, message for message and in the same order, on every topic and on a subset."""
+    from testbed.io.reader import _indexed_messages
+
+    reader = make_reader(io.BytesIO(log_bytes), decoder_factories=[DecoderFactory()])
+    summary = reader.get_summary()
+    topics = sorted({ch.topic for ch in summary.channels.values()})
+    for wanted in (topics, topics[::3]):
+        fast = _indexed_messages(log_bytes, summary, wanted)
+        assert fast is not None
+        slow: dict[str, list[bytes]] = {t: [] for t in wanted}
+        for _, ch, _, msg in reader.iter_decoded_messages(topics=wanted):
+            slow[ch.topic].append(msg.SerializeToString())
+        assert {t: [m.SerializeToString() for m in fast[t]] for t in wanted} == slow
+        assert sum(len(v) for v in slow.values()) > 0
+
+
+def test_a_log_without_message_indexes_reads_the_same(result, log_bytes):
+    """A log written without message indexes (another writer's choice) is read by the mcap reader
+    instead, with the same tables."""
+    from mcap.writer import IndexType
+
+    import testbed.io.writer as writer_mod
+
+    buf = io.BytesIO()
+    real = writer_mod.Writer
+
+    def no_message_index(*args, **kwargs):
+        return real(*args, index_types=IndexType.ALL & ~IndexType.MESSAGE, **kwargs)
+
+    writer_mod.Writer = no_message_index  # type: ignore[misc]
+    try:
+        write_run_log(result, VEHICLE, buf)
+    finally:
+        writer_mod.Writer = real  # type: ignore[misc]
+    reader = make_reader(io.BytesIO(buf.getvalue()))
+    assert all(not ci.message_index_offsets for ci in reader.get_summary().chunk_indexes)
+    a, b = read_run_log(io.BytesIO(log_bytes)), read_run_log(io.BytesIO(buf.getvalue()))
+    pd.testing.assert_frame_equal(a.samples, b.samples)
+    for name in a.estimates:
+        pd.testing.assert_frame_equal(a.estimates[name], b.estimates[name])
+    assert sorted(a.topics) == sorted(b.topics)
+    for topic in a.topics:
+        pd.testing.assert_frame_equal(a.topics[topic], b.topics[topic])
+
+
+def test_a_damaged_message_index_raises_log_error(tmp_path, log_bytes):
+    """A message index that points at no message (one offset changed) is a corrupt log, one line."""
+    from testbed.io.schema import TOPIC_ESTIMATOR_INPUT
+
+    summary = make_reader(io.BytesIO(log_bytes)).get_summary()
+    cid = next(i for i, ch in summary.channels.items() if ch.topic == TOPIC_ESTIMATOR_INPUT)
+    off = summary.chunk_indexes[0].message_index_offsets[cid]
+    data = bytearray(log_bytes)
+    data[off + 15 + 8] ^= 0x01  # the first entry's offset inside the chunk
+    path = tmp_path / "bad-index.mcap"
+    path.write_bytes(bytes(data))
+    with pytest.raises(LogError) as ei:
+        read_run_log(path)
+    _assert_one_line_naming(ei, path)
