@@ -28,6 +28,7 @@ __all__ = [
     "describe_exception",
     "output_problems",
     "collect_output_problems",
+    "add_output_problems",
     "format_output_problems",
 ]
 
@@ -168,6 +169,16 @@ def collect_output_problems() -> Iterator[dict[str, dict[str, int]]]:
         yield sink
     finally:
         _COLLECTORS.remove(sink)
+
+
+def add_output_problems(problems: Mapping[str, Mapping[str, int]]) -> None:
+    """Add output problems counted elsewhere (a worker process's ``collect_output_problems``) to every
+    active ``collect_output_problems`` of this process."""
+    for sink in _COLLECTORS:
+        for name, counts in problems.items():
+            mine = sink.setdefault(name, dict.fromkeys(ESTIMATE_SIGNALS, 0))
+            for sig, n in counts.items():
+                mine[sig] = mine.get(sig, 0) + n
 
 
 def format_output_problems(problems: Mapping[str, Mapping[str, int]]) -> list[str]:

@@ -258,6 +258,7 @@ def _add_replay(sub, common, names) -> None:
             [
                 "llt-testbed replay out/smoke --estimator kamnik2003 --out out/smoke-replay",
                 "PYTHONPATH=. llt-testbed replay out/smoke --estimator my_estimators:LowPassAy",
+                "llt-testbed replay reports/paper --workers 2",
             ],
         ),
     )
@@ -276,6 +277,12 @@ def _add_replay(sub, common, names) -> None:
         help="replay the plug-in estimators (package.module:Class) a log records: imports their modules",
     )
     r.add_argument("--out", help="output folder for metrics.csv (default: print a summary only)")
+    r.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes replaying logs side by side (default: CPU count; the metrics do not depend on it)",
+    )
     r.add_argument(
         "--strict",
         action="store_true",

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import cast
@@ -51,6 +51,9 @@ __all__ = [
 ]
 
 RUNS_DIR = "runs"
+LOGS_PER_WORKER = 8
+"""A replay starts at most one worker process per this many logs: a spawned worker's imports cost about
+what replaying 8 paper-length logs does (~1.5 s), so fewer logs replay sooner in this process."""
 
 
 class ReplayError(TestbedError, ValueError):
@@ -149,20 +152,108 @@ def replay_run(
     return run_metrics(run_info_from(logged.config, logged.summary), logged.samples, estimates)
 
 
+@dataclass(frozen=True)
+class _LogResult:
+    """What replaying one log gave: its metrics, or its one-line error; ``refused``: a ``ReplayError``'s
+    message (a recorded plug-in refused); ``problems``: the output problems its estimators had (from a
+    worker process only: in this process ``run_estimator`` reports them itself)."""
+
+    metrics: pd.DataFrame | None = None
+    error: str | None = None
+    refused: str | None = None
+    problems: dict[str, dict[str, int]] = field(default_factory=dict)
+
+
+def _replay_one(path: str, estimators: Sequence[str] | None, trust_log: bool, strict: bool) -> _LogResult:
+    """Replay one log. ``strict``: its ``LogError`` or estimator failure propagates (``replay``); else it
+    becomes the result's one-line ``error`` (``replay_logs``). A refused plug-in is always ``refused``."""
+    try:
+        return _LogResult(metrics=replay_run(read_run_log(path), estimators, trust_log=trust_log, label=path))
+    except ReplayError as exc:  # a refused plug-in: the user must decide, no log is replayed half-trusted
+        return _LogResult(refused=str(exc))
+    except LogError as exc:
+        if strict:
+            raise
+        return _LogResult(error=str(exc))
+    except Exception as exc:  # an estimator or a configuration that fails on this log
+        if strict:
+            raise
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        return _LogResult(error=f"{path}: {type(exc).__name__}: {msg}")
+
+
+def _replay_in_worker(path: str, estimators: Sequence[str] | None, trust_log: bool, strict: bool) -> _LogResult:
+    """``_replay_one`` in a worker process, with the output problems its estimators had."""
+    from dataclasses import replace
+
+    from estimators.tables import collect_output_problems
+
+    with collect_output_problems() as problems:
+        out = _replay_one(path, estimators, trust_log, strict)
+    return replace(out, problems=problems)
+
+
+def _replayed(
+    paths: Sequence[Path],
+    estimators: Sequence[str] | None,
+    trust_log: bool,
+    strict: bool,
+    workers: int,
+    bar: Progress,
+) -> Iterator[_LogResult]:
+    """Each log's ``_LogResult`` in ``paths`` order: in this process (``workers`` 1, or fewer than
+    2 ``LOGS_PER_WORKER`` logs), or on a local pool of spawned processes (the campaign's: one BLAS thread
+    each, ended with this process), at most ``workers`` and one per ``LOGS_PER_WORKER`` logs. Stops at
+    the first refused plug-in (the caller raises) or, with ``strict``, at the first failure; the logs
+    not started are cancelled."""
+    workers = min(workers, max(1, len(paths) // LOGS_PER_WORKER))
+    if workers == 1:
+        for p in paths:
+            out = _replay_one(str(p), estimators, trust_log, strict)
+            bar.update(1, failed=int(out.error is not None))
+            yield out
+        return
+    from estimators.tables import add_output_problems
+    from testbed.experiment.campaign.executors import _local_executor, _shutdown
+
+    executor = _local_executor(workers)
+    done = False
+    try:
+        futures = [executor.submit(_replay_in_worker, str(p), estimators, trust_log, strict) for p in paths]
+        for fut in futures:
+            out = fut.result()
+            add_output_problems(out.problems)
+            bar.update(1, failed=int(out.error is not None))
+            yield out
+        done = True
+    finally:
+        _shutdown(executor, cancel=not done)
+
+
+def _check_workers(workers: int) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ReplayError(f"workers must be a positive integer, got {workers!r}")
+    return workers
+
+
 def replay_logs(
     path: str | os.PathLike,
     estimators: Sequence[str] | None = None,
     *,
     trust_log: bool = False,
     progress: bool = False,
+    workers: int = 1,
 ) -> ReplayOutcome:
     """Replay every log under ``path``; a log that fails is recorded in ``errors`` and the others go on.
     ``progress``: a bar on a terminal, else periodic lines on stderr (``campaign.progress.Progress``).
+    ``workers``: at most this many processes replaying logs side by side (1: this process; at most one
+    per ``LOGS_PER_WORKER`` logs); the metrics are the same, in the same order, for any number.
 
-    Raises (before reading any log) ``ReplayError`` for a missing path or no logs, and
-    ``EstimatorError`` for an estimator that cannot be resolved; ``ReplayError`` for a log whose
+    Raises (before reading any log) ``ReplayError`` for a missing path, no logs or a bad ``workers``,
+    and ``EstimatorError`` for an estimator that cannot be resolved; ``ReplayError`` for a log whose
     recorded estimators include a plug-in, when ``estimators`` is None and not ``trust_log``.
     """
+    _check_workers(workers)
     if estimators is not None:
         estimators = list(estimators)
         if not estimators:
@@ -171,41 +262,44 @@ def replay_logs(
     paths = log_paths(path)
     frames, errors = [], {}
     with Progress("replay", len(paths), "log", enabled=progress) as bar:
-        for p in paths:
-            try:
-                logged = read_run_log(p)
-                frames.append(replay_run(logged, estimators, trust_log=trust_log, label=str(p)))
-            except ReplayError:  # a refused plug-in: the user must decide, no log is replayed half-trusted
-                raise
-            except LogError as exc:
-                errors[str(p)] = str(exc)
-            except Exception as exc:  # an estimator or a configuration that fails on this log
-                msg = " ".join(str(exc).split()) or type(exc).__name__
-                errors[str(p)] = f"{p}: {type(exc).__name__}: {msg}"
-            bar.update(1, failed=len(errors))
+        for p, out in zip(paths, _replayed(paths, estimators, trust_log, False, workers, bar)):
+            if out.refused is not None:
+                raise ReplayError(out.refused)
+            if out.error is not None:
+                errors[str(p)] = out.error
+            elif out.metrics is not None:
+                frames.append(out.metrics)
     metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(METRIC_COLUMNS))
     return ReplayOutcome(metrics=metrics, errors=errors, paths=tuple(paths))
 
 
 def replay(
-    path: str | os.PathLike, estimators: list[str] | None = None, *, trust_log: bool = False, progress: bool = False
+    path: str | os.PathLike,
+    estimators: list[str] | None = None,
+    *,
+    trust_log: bool = False,
+    progress: bool = False,
+    workers: int = 1,
 ) -> pd.DataFrame:
     """Tidy metrics (``testbed.experiment.metrics.METRIC_COLUMNS``) of every log under ``path``.
 
     Strict: the first log that cannot be replayed raises its error (``LogError`` for a damaged log,
     ``EstimatorError`` for an estimator that cannot be resolved, ``ReplayError`` for a missing path
     or, unless ``trust_log``, a log that records a plug-in estimator when ``estimators`` is None).
-    ``replay_logs`` is the forgiving variant that collects errors. ``progress`` as for ``replay_logs``.
+    ``replay_logs`` is the forgiving variant that collects errors. ``progress`` and ``workers`` as for
+    ``replay_logs``.
     """
+    _check_workers(workers)
     if estimators is not None:
         estimators = list(estimators)
         _resolve_all(estimators)
     paths = log_paths(path)
     frames = []
     with Progress("replay", len(paths), "log", enabled=progress) as bar:
-        for p in paths:
-            frames.append(replay_run(read_run_log(p), estimators, trust_log=trust_log, label=str(p)))
-            bar.update(1)
+        for out in _replayed(paths, estimators, trust_log, True, workers, bar):
+            if out.refused is not None:
+                raise ReplayError(out.refused)
+            frames.append(out.metrics)
     return pd.concat(frames, ignore_index=True)
 
 
@@ -247,6 +341,13 @@ def _check_out_folder(out: Path) -> None:
         raise ReplayError(f"--out {out}: {parent} is not writable")
 
 
+def _cli_workers(workers: int | None) -> int:
+    """``--workers``: as given, or the CPU count (the campaign's default)."""
+    from testbed.experiment.campaign.executors import worker_count
+
+    return worker_count(workers)
+
+
 def cli_replay(args) -> int:
     """``llt-testbed replay``: 0 if every log replayed; 1 if some did not (the others' metrics are still
     written and printed); a missing path, an unknown estimator or a log's plug-in estimator without
@@ -257,7 +358,13 @@ def cli_replay(args) -> int:
     if args.out:
         _check_out_folder(Path(args.out))  # before replaying every log, not after
     with collect_output_problems() as problems:
-        outcome = replay_logs(args.path, args.estimator, trust_log=getattr(args, "trust_log", False), progress=True)
+        outcome = replay_logs(
+            args.path,
+            args.estimator,
+            trust_log=getattr(args, "trust_log", False),
+            progress=True,
+            workers=_cli_workers(getattr(args, "workers", None)),
+        )
     for msg in outcome.errors.values():
         print(f"llt-testbed replay: error: {msg}", file=sys.stderr)
     strict = getattr(args, "strict", False)

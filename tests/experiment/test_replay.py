@@ -219,3 +219,36 @@ def test_an_edited_config_json_attachment_fails_its_crc(tmp_path, log):
     edited.write_bytes(data[:at] + b'"speed_kmh": 81.0' + data[at + len(b'"speed_kmh": 80.0') :])
     with pytest.raises(LogError, match="config.json fails its CRC"):
         read_run_log(edited)
+
+
+# --------------------------------------------------------------------------------------------------
+# Side by side: worker processes give the same metrics, errors and output problems as one process
+# --------------------------------------------------------------------------------------------------
+def test_replay_on_worker_processes_gives_what_one_process_gives(tmp_path, monkeypatch):
+    import testbed.experiment.replay as replay_mod
+    from estimators.tables import collect_output_problems
+
+    tests_dir = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # _synthetic_run, for the workers
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [tests_dir, os.environ.get("PYTHONPATH")])))
+    monkeypatch.setattr(replay_mod, "LOGS_PER_WORKER", 1)  # a pool for these few logs
+    runs = tmp_path / "camp" / "runs"
+    runs.mkdir(parents=True)
+    for k, duration in enumerate((2.0, 3.0, 4.0)):
+        res = synthetic_result(duration, estimators=(TOY_SPEC, TOY_B_SPEC))
+        _write(res, runs / f"{k}-{res.config.run_id}.mcap")
+    data = (runs / f"0-{res.config.run_id}.mcap").read_bytes()
+    (runs / "9-truncated.mcap").write_bytes(data[: len(data) // 2])
+
+    outcomes, problems = [], []
+    for workers in (1, 2):
+        with collect_output_problems() as found:
+            outcomes.append(replay_logs(tmp_path / "camp", trust_log=True, workers=workers))
+        problems.append(found)
+    one, two = outcomes
+    pd.testing.assert_frame_equal(one.metrics, two.metrics, check_exact=True)
+    assert one.errors == two.errors and list(one.errors) == [str(runs / "9-truncated.mcap")]
+    assert problems[0] == problems[1] and problems[0]  # toy_b's out-of-range outputs, counted once each
+    with pytest.raises(LogError, match="9-truncated.mcap"):
+        replay(tmp_path / "camp", trust_log=True, workers=2)
+    with pytest.raises(ReplayError, match="workers must be a positive integer"):
+        replay_logs(tmp_path / "camp", workers=0)

@@ -13,7 +13,6 @@ from dataclasses import fields
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy import stats
 
 from testbed.experiment.config import (
     AUTO_DURATION,
@@ -280,6 +279,8 @@ def _draw(kind: str, p: Mapping[str, float], n: int, rng: np.random.Generator) -
     if kind == "uniform":
         return rng.uniform(p["low"], p["high"], size=n)
     a, b = (p["low"] - p["mean"]) / p["sd"], (p["high"] - p["mean"]) / p["sd"]
+    from scipy import stats  # here: scipy.stats costs ~0.65 s of import for every command otherwise
+
     return np.asarray(stats.truncnorm.rvs(a, b, loc=p["mean"], scale=p["sd"], size=n, random_state=rng))
 
 
