@@ -46,6 +46,8 @@ class Path:
     curvature_per_m: np.ndarray
     phases: tuple[tuple[float, str], ...]
     params: Mapping[str, float] = field(default_factory=dict)
+    _s_lo: float = field(init=False, repr=False, default=0.0)  # s_m[0] and s_m[-1] as floats (set below)
+    _s_hi: float = field(init=False, repr=False, default=0.0)
 
     def __post_init__(self) -> None:
         arrays = [
@@ -63,6 +65,8 @@ class Path:
         if n[0] < 2 or np.any(np.diff(self.s_m) <= 0):
             raise ManoeuvreError("Path.s_m must be strictly increasing with at least two samples")
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "_s_lo", float(self.s_m[0]))  # the ends, as floats for the scalar queries
+        object.__setattr__(self, "_s_hi", float(self.s_m[-1]))
         object.__setattr__(self, "phases", tuple((float(s), str(lab)) for s, lab in self.phases))
 
     # --- queries -----------------------------------------------------------------------------------
@@ -94,10 +98,16 @@ class Path:
 
     def heading_at(self, s_m):
         """Tangent heading (rad) at ``s_m``, linear between samples, constant beyond the ends."""
+        if type(s_m) is float:  # the driver's 100 Hz scalar query: no array round trip (the same value)
+            return float(np.interp(s_m, self.s_m, self.heading_rad))
         return self._interp(self.heading_rad, np.asarray(s_m, dtype=float))
 
     def curvature_at(self, s_m):
         """Curvature (1/m, left positive) at ``s_m``; zero beyond the ends (straight continuation)."""
+        if type(s_m) is float:  # as heading_at (NaN gives NaN either way)
+            if s_m < self._s_lo or s_m > self._s_hi:
+                return 0.0
+            return float(np.interp(s_m, self.s_m, self.curvature_per_m))
         s = np.asarray(s_m, dtype=float)
         k = self._interp(self.curvature_per_m, s)
         return np.where((s < self.s_m[0]) | (s > self.s_m[-1]), 0.0, k)
@@ -119,7 +129,7 @@ class Path:
         Points beyond the ends project onto the straight continuation.
         """
         p = np.asarray(p_xy, dtype=float)
-        if p.shape != (2,) or not np.all(np.isfinite(p)):
+        if p.shape != (2,) or not (math.isfinite(p[0]) and math.isfinite(p[1])):
             raise ValueError(f"p_xy must be a finite (x, y) pair, got {p_xy!r}")
         if s_hint_m is None:
             lo, hi = 0, len(self.s_m)
@@ -135,11 +145,13 @@ class Path:
         best = None
         last = len(self.s_m) - 1
         # The nearest sample's two segments; the first and last are extended as straight lines.
+        j0, j1 = max(i - 1, 0), min(i + 2, last + 1)
+        x3, y3, s3 = self.x_m[j0:j1].tolist(), self.y_m[j0:j1].tolist(), self.s_m[j0:j1].tolist()
         for j in (i - 1, i):
             if j < 0 or j + 1 > last:
                 continue
-            ax, ay = float(self.x_m[j]), float(self.y_m[j])
-            dx, dy = float(self.x_m[j + 1]) - ax, float(self.y_m[j + 1]) - ay
+            ax, ay = x3[j - j0], y3[j - j0]
+            dx, dy = x3[j + 1 - j0] - ax, y3[j + 1 - j0] - ay
             seg2 = dx * dx + dy * dy
             t = ((px - ax) * dx + (py - ay) * dy) / seg2
             t = min(max(t, -math.inf if j == 0 else 0.0), math.inf if j + 1 == last else 1.0)
@@ -147,7 +159,7 @@ class Path:
             dist2 = rx * rx + ry * ry
             if best is None or dist2 < best[0]:
                 lat = (dx * ry - dy * rx) / math.sqrt(seg2)
-                s = float(self.s_m[j]) + t * (float(self.s_m[j + 1]) - float(self.s_m[j]))
+                s = s3[j - j0] + t * (s3[j + 1 - j0] - s3[j - j0])
                 best = (dist2, s, lat)
         assert best is not None  # the window always holds at least one segment
         return best[1], best[2]

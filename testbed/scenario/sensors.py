@@ -77,12 +77,20 @@ _WHEEL_FIELDS = tuple(wheel_speed_field(w) for w in WHEEL_NAMES)
 
 
 def _vec(name: str, v, shape: tuple[int, ...]) -> np.ndarray:
-    a = np.asarray(v, dtype=float)
+    """``v`` as a float array of ``shape`` (its finiteness: ``SensorInput.__post_init__``)."""
+    a = v if type(v) is np.ndarray and v.dtype == np.float64 else np.asarray(v, dtype=float)
     if a.shape != shape:
         raise ValueError(f"SensorInput.{name} must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"SensorInput.{name} has non-finite values")
     return a
+
+
+_ARRAY_FIELDS = (
+    ("wheel_omega_radps", (_N_WHEELS,)),
+    ("omega_tractor_B_radps", (3,)),
+    ("R_W_trailer", (3, 3)),
+    ("a_W_imu_mps2", (3,)),
+    ("omega_trailer_B_radps", (3,)),
+)
 
 
 @dataclass(frozen=True)
@@ -113,15 +121,15 @@ class SensorInput:
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v):
                 raise ValueError(f"SensorInput.{name} must be a finite number, got {v!r}")
             object.__setattr__(self, name, float(v))
-        object.__setattr__(self, "wheel_omega_radps", _vec("wheel_omega_radps", self.wheel_omega_radps, (_N_WHEELS,)))
-        object.__setattr__(
-            self, "omega_tractor_B_radps", _vec("omega_tractor_B_radps", self.omega_tractor_B_radps, (3,))
-        )
-        object.__setattr__(self, "R_W_trailer", _vec("R_W_trailer", self.R_W_trailer, (3, 3)))
-        object.__setattr__(self, "a_W_imu_mps2", _vec("a_W_imu_mps2", self.a_W_imu_mps2, (3,)))
-        object.__setattr__(
-            self, "omega_trailer_B_radps", _vec("omega_trailer_B_radps", self.omega_trailer_B_radps, (3,))
-        )
+        total = 0.0
+        for name, shape in _ARRAY_FIELDS:
+            a = _vec(name, getattr(self, name), shape)
+            object.__setattr__(self, name, a)
+            total += float(a.sum())
+        if not math.isfinite(total):  # one check for all (100 Hz); a finite sum means every value is finite
+            for name, _shape in _ARRAY_FIELDS:
+                if not np.isfinite(getattr(self, name)).all():
+                    raise ValueError(f"SensorInput.{name} has non-finite values")
 
 
 def specific_force_B(R_W_B, a_W_mps2) -> np.ndarray:
