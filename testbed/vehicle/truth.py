@@ -272,7 +272,8 @@ class TruthMonitor:
         t = float(time_s)
         self._last_t = t
         up = lifted(fz_n, self.static_fz_n, self.fraction)
-        new = self._lift_events(t, up) + self._two_wheeling_events(t, up)
+        # no wheel up and none was (most samples): neither lift nor two-wheeling events can change
+        new = self._lift_events(t, up) + self._two_wheeling_events(t, up) if up.any() or self._side_up else []
         new += self._rollover_events(t, tip_margin_m, roll_rad)
         return new
 
