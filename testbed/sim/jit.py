@@ -1,4 +1,8 @@
-"""The per-step wheel maths of ``Simulator.step`` compiled by numba: one call for all ten wheels.
+"""The per-step kernels of ``Simulator`` compiled by numba: the previous backend, kept for comparison.
+
+``Simulator`` runs the C extension ``testbed.sim._kernels`` (the same two functions, the same arguments
+and outputs, no numba in the process); this module is no longer imported by it. Its constant arrays and
+output layout live in ``testbed.sim.kernel_arrays`` (re-exported here).
 
 ``wheel_kernel`` does steps 2-6 of the step (``testbed.sim.simulator``'s docstring) on PyBullet's result
 tuples as they come (numba unboxes them: ~7 µs for the 11 link states, less than any conversion to an
@@ -55,19 +59,49 @@ if "NUMBA_CACHE_DIR" not in os.environ:
         os.environ["NUMBA_CACHE_DIR"] = _user_cache
 
 import math  # noqa: E402  (after the cache folder is chosen: numba reads it on import)
-from collections.abc import Sequence  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-# Rows of the kernel's output ``out`` (shape (OUT_ROWS, n_wheels)), one quantity per row so that one
-# ``out.tolist()`` gives a list per quantity
-OUT_FX_W, OUT_FY_W, OUT_FZ_W, OUT_CX, OUT_CY, OUT_APPLY, OUT_FZ, OUT_FX, OUT_FY = range(9)
-OUT_ROWS = 9
-
-_SLIP_V_MIN_MPS = 3.0  # = kernel.SLIP_V_MIN_MPS (checked by pack_wheels)
-
+from testbed.sim.kernel_arrays import (  # noqa: E402, F401  (re-exported: the layout shared with the C kernels)
+    OUT_APPLY,
+    OUT_CX,
+    OUT_CY,
+    OUT_FX,
+    OUT_FX_W,
+    OUT_FY,
+    OUT_FY_W,
+    OUT_FZ,
+    OUT_FZ_W,
+    OUT_ROWS,
+    SC_ARTICULATION,
+    SC_AX_TRAILER,
+    SC_AY_TRAILER,
+    SC_CHK,
+    SC_FIFTH_WHEEL,
+    SC_LLT_A,
+    SC_LLT_B,
+    SC_N,
+    SC_PITCH_A,
+    SC_PITCH_B,
+    SC_ROLL_A,
+    SC_ROLL_B,
+    SC_SPEED,
+    SC_STEER_L,
+    SC_STEER_R,
+    SC_TIP_SIDE_TRACTOR,
+    SC_TIP_SIDE_TRAILER,
+    SC_TIP_TRACTOR,
+    SC_TIP_TRAILER,
+    SC_YAW_A,
+    SC_YAW_B,
+    TIP_ROWS,
+    TIP_SIDES,
+    pack_snapshot,
+    pack_wheels,
+)
+from testbed.sim.kernel_arrays import SLIP_V_MIN_MPS as _SLIP_V_MIN_MPS  # noqa: E402
 
 _DBL_MIN = 2.2250738585072014e-308
 
@@ -307,64 +341,9 @@ def wheel_kernel(  # noqa: PLR0913, PLR0915
     return chk
 
 
-def pack_wheels(
-    wheels: Sequence[Any], roll_k: Sequence[float], roll_c: Sequence[float], slip_v_min: float
-) -> dict[str, np.ndarray]:
-    """The kernel's per-wheel and per-axle constant arrays from ``SimModel.wheels`` (``WheelSpec``) and
-    the axles' roll constants."""
-    if slip_v_min != _SLIP_V_MIN_MPS:
-        raise ValueError(f"the kernel's slip regularising speed {_SLIP_V_MIN_MPS} is not {slip_v_min}")
-    n = len(wheels)
-    m = max(len(w.spheres) for w in wheels)
-    sph = np.zeros((n, m, 4))
-    for i, w in enumerate(wheels):
-        for k, s in enumerate(w.spheres):
-            sph[i, k] = s
-    return {
-        "sph": sph,
-        "n_sph": np.array([len(w.spheres) for w in wheels], dtype=np.int64),
-        "r_e_a": np.array([w.rolling_radius_m for w in wheels], dtype=float),
-        "f_r_a": np.array([w.rolling_resistance for w in wheels], dtype=float),
-        "kc": np.array([w.tyre_consts for w in wheels], dtype=float),
-        "driven": np.array([w.driven for w in wheels], dtype=np.bool_),
-        "row_a": np.array([w.reaction_row for w in wheels], dtype=np.int64),
-        "roll_k": np.array(roll_k, dtype=float),
-        "roll_c": np.array(roll_c, dtype=float),
-    }
-
-
 # --------------------------------------------------------------------------------------------------
 # The snapshot (testbed.sim.state.snapshot) compiled
 # --------------------------------------------------------------------------------------------------
-# Entries of ``snapshot_kernel``'s second result, the scalar fields of a SimState
-(
-    SC_LLT_A,
-    SC_LLT_B,
-    SC_ROLL_A,
-    SC_PITCH_A,
-    SC_YAW_A,
-    SC_ROLL_B,
-    SC_PITCH_B,
-    SC_YAW_B,
-    SC_ARTICULATION,
-    SC_SPEED,
-    SC_AX_TRAILER,
-    SC_AY_TRAILER,
-    SC_STEER_L,
-    SC_STEER_R,
-    SC_FIFTH_WHEEL,
-    SC_TIP_TRAILER,
-    SC_TIP_SIDE_TRAILER,
-    SC_TIP_TRACTOR,
-    SC_TIP_SIDE_TRACTOR,
-    SC_CHK,
-) = range(20)
-SC_N = 20
-TIP_SIDES = ("", "left", "right")  # SC_TIP_SIDE_* codes; -1: a support line with coincident points
-# rows of ``snapshot_kernel``'s ``tip_slots``
-TIP_ROWS = ("trailer_l", "trailer_r", "drive_l", "drive_r", "steer_l", "steer_r")
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def _rows3(q: Any) -> tuple[float, ...]:
     """``state._rows3`` flattened: R (body → world) of the quaternion (x, y, z, w), row by row."""
@@ -636,24 +615,3 @@ def snapshot_kernel(  # noqa: PLR0913, PLR0915
         chk += buf[k]
     sc[SC_CHK] = chk
     return buf, sc
-
-
-def pack_snapshot(model: Any) -> dict[str, np.ndarray]:
-    """``snapshot_kernel``'s constant arrays from a ``SimModel``."""
-    from testbed.sim.state import _A_L, _A_R, _B_L, _B_R
-
-    fw = model.r_B_fifth_wheel
-    tip = [model.tip_slots[k] for k in TIP_ROWS]
-    tip_slots = np.zeros((len(tip), max(len(t) for t in tip)), dtype=np.int64)
-    for r, t in enumerate(tip):
-        tip_slots[r, : len(t)] = t
-    return {
-        "points": np.array(
-            [model.r_B_tractor_cg, model.r_B_front_axle, model.r_B_imu, fw["centre"], fw["left"], fw["right"]],
-            dtype=float,
-        ),
-        "outer_off": np.array([w.outer_offset_m for w in model.wheels], dtype=float),
-        "tip_slots": tip_slots,
-        "tip_n": np.array([len(t) for t in tip], dtype=np.int64),
-        "llt_slots": np.array([_A_R, _A_L, _B_R, _B_L], dtype=np.int64),
-    }

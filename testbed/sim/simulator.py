@@ -26,9 +26,9 @@ Per step, in this order (``step``):
    wheel links and the trailer, with velocities), ``getContactPoints(vehicle, ground)``;
 2. normal force and centre of pressure per wheel (contacts of the last step; the contact point is moved
    by the hub's motion over that step);
-3. tyre kinematics, all ten wheels in one call of the compiled ``testbed.sim.jit.wheel_kernel`` (numba,
-   on PyBullet's tuples; bit for bit the scalar maths of ``testbed.sim.kernel``, pinned by
-   ``tests/sim/test_jit.py`` and ``tests/sim/test_reference_run.py``): velocity of the wheel carrier
+3. tyre kinematics, all ten wheels in one call of the compiled ``wheel_kernel`` (the C extension
+   ``testbed.sim._kernels``, on PyBullet's tuples; bit for bit the scalar maths of ``testbed.sim.kernel``,
+   pinned by ``tests/sim/test_ckernels.py`` and ``tests/sim/test_reference_run.py``): velocity of the wheel carrier
    (wheel without its spin) at the contact point, in the wheel heading frame (x = spin axis × road normal) → κ, α
    (``testbed.vehicle.tyre``);
 4. the combined-slip forces of ``testbed.vehicle.tyre.tyre_forces`` (same equations, constants and order)
@@ -53,10 +53,12 @@ whose spin joints are braked; no tyre, rolling-resistance or drive forces act (a
 
 Modules of ``testbed.sim``: ``client`` (the quiet pybullet import, PyBullet's result fields by name, the
 engine parameters, loading and configuring the body), ``model`` (``SimModel``: the index of the loaded
-vehicle, one ``WheelSpec`` per wheel), ``kernel`` (the per-wheel scalar maths, the reference), ``jit`` (the
-same compiled over all wheels, the hot path), ``state`` (``SimState``
-and the snapshot maths), ``options`` (the contact models, the argument checks) and this one (the
-orchestration), from which the names in ``__all__`` stay importable.
+vehicle, one ``WheelSpec`` per wheel), ``kernel`` (the per-wheel scalar maths, the reference), ``_kernels``
+(the same and the snapshot in C over all wheels, the hot path; built by ``pip install`` from
+``_kernels.c``), ``kernel_arrays`` (its constant arrays and output layout), ``jit`` (the previous numba
+build of the same kernels, no longer used here), ``state`` (``SimState`` and the snapshot maths),
+``options`` (the contact models, the argument checks) and this one (the orchestration), from which the
+names in ``__all__`` stay importable.
 
 (Just over 500 lines: the construction that prepares every per-step input and the step that uses them
 read best side by side; the maths lives in ``kernel`` and ``state``.)
@@ -64,13 +66,17 @@ read best side by side; the maths lives in ``kernel`` and ``state``.)
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
+import warnings
 from collections.abc import Sequence
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
+from testbed.sim import kernel_arrays
 from testbed.sim.client import (
     BASE_LINK,
     CONTACT_BREAKING_THRESHOLD_M,
@@ -134,7 +140,7 @@ __all__ = [
     "euler_zyx",
 ]
 
-_SC_CHK = 19  # = testbed.sim.jit.SC_CHK (not imported here: jit=False imports no numba)
+_SC_CHK = 19  # = testbed.sim.kernel_arrays.SC_CHK
 _STEER_MAX_TORQUE_NM = 1.0e5
 _STEER_POSITION_GAIN = 0.1  # error closes by 10 % per step: a 10 ms steering actuator
 _BRAKE_TORQUE_NM = 1.0e5  # static-friction mode: parked with the brakes on
@@ -149,6 +155,20 @@ _WheelForces = tuple[list[float], list[list[float]], list[float], list[float], l
 JIT_DEFAULT = os.environ.get("LLT_TESTBED_JIT", "1").strip() != "0"
 """``Simulator``'s default for ``jit``: on, unless the environment sets ``LLT_TESTBED_JIT=0`` (read at
 import)."""
+
+
+def _c_kernels() -> ModuleType | None:
+    """The C extension ``testbed.sim._kernels``, or None (with a one-line warning) if it cannot be
+    imported (not built: the install found no C compiler)."""
+    try:
+        return importlib.import_module("testbed.sim._kernels")
+    except ImportError as e:
+        warnings.warn(
+            f"testbed.sim._kernels unavailable ({e}); Simulator runs the scalar Python (slower, same results)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
 
 
 def _yaw_matrix(yaw: float) -> np.ndarray:
@@ -178,10 +198,11 @@ class Simulator:
       world at t = 0 (m, m, rad). Keyword-only extra.
     - ``ackermann``: steer the two front wheels to Ackermann angles of the bicycle angle (default), or
       both to the same angle.
-    - ``jit``: steps 2-6 and the snapshot by the compiled kernels of ``testbed.sim.jit`` (numba), or, if
-      false, by the scalar Python they reproduce bit for bit (no numba imported: ~100 MiB and ~1.4 s
-      of start-up less per process, ~20-45 µs more per step and snapshot); ``None`` (default):
-      ``JIT_DEFAULT`` (``LLT_TESTBED_JIT=0`` in the environment turns it off).
+    - ``jit``: steps 2-6 and the snapshot by the compiled kernels (the C extension
+      ``testbed.sim._kernels``), or, if false, by the scalar Python they reproduce bit for bit (slower
+      per step and snapshot, the same results); ``None`` (default): ``JIT_DEFAULT``
+      (``LLT_TESTBED_JIT=0`` in the environment turns it off). If the extension was not built (no C
+      compiler at install), ``jit`` falls back to false with a warning. No backend imports numba.
     - ``contact``: the tyres' normal-force model, ``"bullet"`` or ``"spring"`` (``CONTACT_MODELS``);
       ``None`` (default): ``DEFAULT_CONTACT``, or ``"bullet"`` with ``static_friction`` (Coulomb friction
       at rest needs Bullet's contacts).
@@ -293,23 +314,27 @@ class Simulator:
         self._init_kernels()
 
     def _init_kernels(self) -> None:
-        """With ``jit``: the compiled kernels (``testbed.sim.jit``, imported here: ``jit=False`` imports no
-        numba), their constants and output buffers, allocated once."""
+        """With ``jit``: the compiled kernels (the C extension ``testbed.sim._kernels``; without it
+        ``jit`` turns false), their constants (``testbed.sim.kernel_arrays``) and output buffers,
+        allocated once."""
         m, n = self._model, self._n_wheels
         if not self.jit:
             return
-        from testbed.sim import jit
-
-        self._wheel_kernel, self._snapshot_kernel = jit.wheel_kernel, jit.snapshot_kernel
-        self._kernel_consts = jit.pack_wheels(
+        ck = _c_kernels()
+        if ck is None:
+            self.jit = False
+            return
+        self._wheel_kernel, self._snapshot_kernel = ck.wheel_kernel, ck.snapshot_kernel
+        self._kernel_consts = kernel_arrays.pack_wheels(
             m.wheels, m.roll_stiffness_nm_per_rad, m.roll_damping_nms_per_rad, SLIP_V_MIN_MPS
         )
         self._no_contacts = np.zeros(n)
-        self._k_out = np.zeros((jit.OUT_ROWS, n))
+        self._k_out = np.zeros((kernel_arrays.OUT_ROWS, n))
         self._k_torques = np.zeros(n + m.n_axles)
         self._k_react = np.zeros((3, 3))
-        self._k_fz, self._k_fx, self._k_fy = self._k_out[jit.OUT_FZ], self._k_out[jit.OUT_FX], self._k_out[jit.OUT_FY]
-        self._snap_consts = jit.pack_snapshot(m)
+        ka = kernel_arrays
+        self._k_fz, self._k_fx, self._k_fy = self._k_out[ka.OUT_FZ], self._k_out[ka.OUT_FX], self._k_out[ka.OUT_FY]
+        self._snap_consts = kernel_arrays.pack_snapshot(m)
         self._n_buf = max(j for _, j in self._state_slices.values())
         self._state_views = [(name, i, j) for name, (i, j) in self._state_slices.items()]
 
@@ -387,10 +412,11 @@ class Simulator:
         """Advance one physics step with the driver's bicycle steer angle (rad, + left) and the total
         drive torque at the wheels (N m), both held over the step (module docstring: the order).
 
-        Steps 2-6 for all the wheels in one call of the compiled ``testbed.sim.jit.wheel_kernel``; the
+        Steps 2-6 for all the wheels in one call of the compiled ``wheel_kernel`` (``testbed.sim._kernels``,
+        or with ``jit=False`` the scalar ``_forces_scalar``); the
         equations, their order and every constant are those of ``testbed.sim.kernel`` (the scalar
         reference, = ``testbed.vehicle.tyre.tyre_forces``, ``rolling_resistance_torque_nm``, ``slips``) and
-        ``testbed.vehicle.suspension`` (``tests/sim/test_jit.py`` pins the kernel against them,
+        ``testbed.vehicle.suspension`` (``tests/sim/test_ckernels.py`` pins the kernel against them,
         ``tests/sim/test_reference_run.py`` a whole run against the recorded one)."""
         steer_rad = float(steer_rad)
         drive = float(drive_torque_total_nm)
@@ -423,7 +449,7 @@ class Simulator:
     def _forces_compiled(
         self, js: _JointStates, ls: _LinkStates, tl: Sequence[Sequence[float]], prev: Any, drive: float, tyre_on: bool
     ) -> None:
-        """Steps 2-6 by the compiled ``testbed.sim.jit.wheel_kernel`` (all wheels in one call)."""
+        """Steps 2-6 by the compiled ``wheel_kernel`` of ``testbed.sim._kernels`` (all wheels in one call)."""
         spring = self.contact == "spring"
         c, b = self.client, self.body
         if spring:
@@ -481,7 +507,7 @@ class Simulator:
         self, js: _JointStates, ls: _LinkStates, tl: Sequence[Sequence[float]], prev: Any, drive: float, tyre_on: bool
     ) -> None:
         """Steps 2-6 in scalar Python, wheel by wheel (``testbed.sim.kernel``): the reference the kernel
-        reproduces bit for bit, used with ``jit=False`` (no numba imported: ~100 MiB less per process)."""
+        reproduces bit for bit, used with ``jit=False`` (or when the C extension is not built)."""
         c, b = self.client, self.body
         chk = (
             sum(tl[LINK_WORLD_POS])
@@ -614,8 +640,8 @@ class Simulator:
     # --- observation -----------------------------------------------------------------------------
     def state(self) -> SimState:
         """A frozen snapshot of the current state (after the last step): PyBullet's readings, turned
-        into a ``SimState`` by the compiled ``testbed.sim.jit.snapshot_kernel`` (the maths of
-        ``testbed.sim.state.snapshot``, bit for bit)."""
+        into a ``SimState`` by the compiled ``snapshot_kernel`` of ``testbed.sim._kernels`` (the maths
+        of ``testbed.sim.state.snapshot``, bit for bit), or with ``jit=False`` by ``state_reference``."""
         if not self.jit:
             return self.state_reference()
         c, b = self.client, self.body
@@ -672,7 +698,7 @@ class Simulator:
 
     def state_reference(self) -> SimState:
         """``state()`` by the scalar Python of ``testbed.sim.state.snapshot`` (the reference the compiled
-        snapshot is pinned against, ``tests/sim/test_jit.py``)."""
+        snapshot is pinned against, ``tests/sim/test_ckernels.py``)."""
         c, b = self.client, self.body
         pb, qb = p.getBasePositionAndOrientation(b, physicsClientId=c)
         vb, wb = p.getBaseVelocity(b, physicsClientId=c)

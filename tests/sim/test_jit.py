@@ -1,5 +1,7 @@
-"""The compiled wheel kernel (``testbed.sim.jit``) is the scalar reference maths bit for bit, and its
-on-disk cache never writes into a read-only install."""
+"""The numba kernels (``testbed.sim.jit``, the previous backend) are the scalar reference maths bit for
+bit, and their on-disk cache never writes into a read-only install; the default ``Simulator`` (the C
+kernels of ``testbed.sim._kernels``, pinned in ``tests/sim/test_ckernels.py``) gives the same run as the
+scalar Python (``jit=False``) to the bit, and ``LLT_TESTBED_JIT=0`` imports no numba."""
 
 import math
 import os
@@ -120,9 +122,10 @@ def _can_mount_read_only(path: Path) -> bool:
 
 
 def test_a_read_only_install_loads_the_kernel_without_writing_into_the_package(tmp_path):
-    """A copy of the package on a read-only bind mount (its own mount namespace): a step compiles the
-    kernel, whose cache must go to $XDG_CACHE_HOME; the package folder stays as it was. A writable
-    install caches beside the package (numba's default), checked on the same copy."""
+    """A copy of the package on a read-only bind mount (its own mount namespace): a call compiles a numba
+    kernel (``jit.py_hypot``; the ``Simulator`` itself no longer uses numba), whose cache must go to
+    $XDG_CACHE_HOME; the package folder stays as it was. A writable install caches beside the package
+    (numba's default), checked on the same copy."""
     import testbed
 
     src = Path(testbed.__file__).resolve().parent
@@ -133,10 +136,9 @@ def test_a_read_only_install_loads_the_kernel_without_writing_into_the_package(t
     xdg = tmp_path / "xdg"
     before = sorted(str(q.relative_to(site)) for q in site.rglob("*"))
     code = (
-        "import testbed, os; from testbed.sim.simulator import Simulator; "
-        "from testbed.vehicle.params import default_vehicle\n"
+        "import testbed, os; from testbed.sim import jit\n"
         f"assert testbed.__file__.startswith({str(site)!r}), testbed.__file__\n"
-        "s = Simulator(default_vehicle('full'), 0.001, initial_speed_mps=10.0); s.step(0.0, 0.0); s.close()\n"
+        "assert jit.py_hypot(3.0, 4.0) == 5.0\n"
         "print(os.environ.get('NUMBA_CACHE_DIR', '-'))"
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA", "PYTHON"))}
@@ -179,7 +181,7 @@ def _assert_same_state(got, want):
 
 @pytest.mark.parametrize("contact", ["spring", "bullet"])
 def test_the_compiled_snapshot_is_the_scalar_snapshot(contact):
-    """``Simulator.state()`` (``jit.snapshot_kernel``) against ``state_reference()`` (``state.snapshot``),
+    """``Simulator.state()`` (the C ``snapshot_kernel``) against ``state_reference()`` (``state.snapshot``),
     every field exactly: before the first step (no one-step accelerations), and steered and driven
     (every term non-zero), and the frozen instance refuses assignment like a built one."""
     import dataclasses
@@ -198,7 +200,7 @@ def test_the_compiled_snapshot_is_the_scalar_snapshot(contact):
 
 @pytest.mark.parametrize("contact", ["spring", "bullet"])
 def test_jit_off_runs_the_scalar_path_to_the_same_bits(contact, monkeypatch):
-    """``Simulator(jit=False)`` (the scalar Python the kernels replaced) and the compiled default give the
+    """``Simulator(jit=False)`` (the scalar Python the kernels replaced) and the compiled default (C) give the
     same run, every column bit for bit: a 1 s lane change after 0.5 s of settling."""
     from testbed.experiment.config import RunConfig
     from testbed.experiment.run import simulate

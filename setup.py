@@ -1,0 +1,20 @@
+"""Build of the C extension ``testbed.sim._kernels`` (everything else is in pyproject.toml).
+
+``-O2 -ffp-contract=off -fno-fast-math``: no FMA contraction and IEEE semantics, so that the kernels'
+results are bit for bit those of the scalar Python (``testbed/sim/_kernels.c``). ``optional=True``: a
+machine that cannot compile it still installs the package; ``Simulator`` then runs the scalar Python
+(with a warning).
+"""
+
+from setuptools import Extension, setup
+
+setup(
+    ext_modules=[
+        Extension(
+            "testbed.sim._kernels",
+            sources=["testbed/sim/_kernels.c"],
+            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c11", "-Wall", "-Wextra"],
+            optional=True,
+        )
+    ]
+)
