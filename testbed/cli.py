@@ -344,7 +344,11 @@ def _add_bench(sub, common, names) -> None:
         help="measure the simulation loop, logging, estimators and campaign throughput",
         **_help(
             "Measure side by side in one process and print figure, value, target and whether it is met.",
-            ["llt-testbed bench --json out/bench.json", "llt-testbed bench --quick"],
+            [
+                "llt-testbed bench --json out/bench.json",
+                "llt-testbed bench --quick",
+                "llt-testbed bench --campaign campaigns/paper.toml --dask campaigns/scaling.toml --json out/bench.json",
+            ],
         ),
     )
     b.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -356,7 +360,14 @@ def _add_bench(sub, common, names) -> None:
     b.add_argument(
         "--campaign",
         metavar="FILE",
-        help="also run this campaign file with 2 workers (report included): campaign_rtf, measured",
+        help="also run this campaign file with 2 workers (report included), then replay its logs on 2 workers: "
+        "campaign_rtf and the replay time, measured",
+    )
+    b.add_argument(
+        "--dask",
+        metavar="FILE",
+        help="also run this campaign file on a Dask LocalCluster of 1, then 2 workers: measured speed-up, "
+        "efficiency, per-run overhead and the projection to N machines (e.g. campaigns/scaling.toml)",
     )
 
 

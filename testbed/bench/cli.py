@@ -1,4 +1,4 @@
-"""``llt-testbed bench [--json FILE] [--quick] [--campaign FILE]`` (``cli_bench``; ``testbed/cli.py`` maps
+"""``llt-testbed bench [--json FILE] [--quick] [--campaign FILE] [--dask FILE]`` (``cli_bench``; ``testbed/cli.py`` maps
 the command to ``testbed.bench.benchmark:cli_bench``, which re-exports it)."""
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ __all__ = ["cli_bench"]
 
 
 def cli_bench(args: argparse.Namespace) -> int:
-    """``llt-testbed bench [--json FILE] [--quick] [--campaign FILE]``: the table on stdout (and the
+    """``llt-testbed bench [--json FILE] [--quick] [--campaign FILE] [--dask FILE]``: the table on stdout (and the
     profile), JSON with the same figures if ``--json``; with ``--campaign`` that campaign file is also
-    run with 2 workers for ``campaign_rtf``; progress on stderr. Exit status 0 when measured, targets
-    met or not."""
+    run with 2 workers for ``campaign_rtf`` and its logs replayed; with ``--dask`` that file is run on a
+    Dask ``LocalCluster`` of 1 and 2 workers (speed-up, efficiency, projection); progress on stderr.
+    Exit status 0 when measured, targets met or not."""
     sizes = QUICK if getattr(args, "quick", False) else FULL
     json_path = getattr(args, "json", None)
     if json_path:
@@ -30,7 +31,14 @@ def cli_bench(args: argparse.Namespace) -> int:
         from testbed.experiment.campaign import load_campaign
 
         load_campaign(campaign)  # a bad file fails here, in one line, before any measurement
-    result = run_bench(sizes, log=lambda s: print(f"bench: {s}", file=sys.stderr, flush=True), campaign=campaign)
+    dask = getattr(args, "dask", None)
+    if dask is not None:
+        from testbed.experiment.campaign import load_campaign
+
+        load_campaign(dask)
+    result = run_bench(
+        sizes, log=lambda s: print(f"bench: {s}", file=sys.stderr, flush=True), campaign=campaign, dask=dask
+    )
     print(format_table(result))
     print()
     print(format_profile(result))

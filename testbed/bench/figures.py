@@ -25,6 +25,7 @@ __all__ = [
     "estimator_figures",
     "campaign_figures",
     "campaign_file_figures",
+    "dask_figures",
     "startup_figures",
     "snapshot_figures",
     "check_figures",
@@ -292,6 +293,48 @@ def campaign_file_figures(cf: dict[str, Any]) -> list[Figure]:
         ),
         Figure(
             "campaign_wall_s", "  its wall time (RUN)", cf["wall_s"], "s", note=f"{cf['sim_cpu_s']:.0f} s simulate CPU"
+        ),
+        Figure(
+            "campaign_replay_s",
+            f"replay of its {cf['runs']} logs, {cf['workers']} workers (RUN)",
+            cf["replay_s"],
+            "s",
+            TARGET_PAPER_REPLAY_S if cf.get("is_paper") else None,
+            "max" if cf.get("is_paper") else None,
+            note="the paper campaign: the target's figure, measured" if cf.get("is_paper") else "",
+        ),
+    ]
+
+
+def dask_figures(dk: dict[str, Any]) -> list[Figure]:
+    """Scaling on a Dask ``LocalCluster`` (``testbed.bench.dask_scaling``), RUN."""
+    p1, p2 = dk["passes"][0], dk["passes"][-1]
+    proj = dk["projection"]
+    return [
+        Figure(
+            "dask_wall_1w_s",
+            f"Dask LocalCluster, {p1['workers']} worker (RUN)",
+            p1["wall_s"],
+            "s",
+            note=f"{dk['file']}: {dk['runs']} runs, cluster start {p1['cluster_start_s']:.1f} s",
+        ),
+        Figure("dask_wall_2w_s", f"  {p2['workers']} workers (RUN)", p2["wall_s"], "s"),
+        Figure("dask_speedup", "  speed-up", dk["speedup"], "x", note="T1 / T2"),
+        Figure("dask_efficiency", "  parallel efficiency", 100.0 * dk["efficiency"], "%", note="T1 / (2 T2)"),
+        Figure("dask_run_s", "  mean run, in its worker", dk["run_s_mean"], "s"),
+        Figure(
+            "dask_overhead_per_run_s",
+            "  overhead per run (scheduler, client, tail)",
+            dk["overhead_per_run_s"],
+            "s",
+            note="(2 (T2 - start) - sum of runs) / runs",
+        ),
+        Figure(
+            "dask_projection_8_machines_s",
+            "  projected: 8 machines x 2 cores",
+            proj["8"],
+            "s",
+            note=f"start + runs (run + overhead) / 16; 16 machines: {proj['16']:.0f} s",
         ),
     ]
 

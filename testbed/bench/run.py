@@ -11,12 +11,14 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from testbed.bench.campaign import campaign_file_rtf, campaign_throughput, extrapolate_paper, paper_shape
+from testbed.bench.dask_scaling import dask_scaling
 from testbed.bench.estimators import estimator_costs
 from testbed.bench.figures import (
     BenchResult,
     campaign_figures,
     campaign_file_figures,
     check_figures,
+    dask_figures,
     estimator_figures,
     realtime_figures,
     snapshot_figures,
@@ -85,10 +87,13 @@ def run_bench(
     work_dir: str | os.PathLike[str] | None = None,
     log: Callable[[str], None] | None = None,
     campaign: str | os.PathLike[str] | None = None,
+    dask: str | os.PathLike[str] | None = None,
 ) -> BenchResult:
     """Every measurement (``testbed.bench.benchmark``'s docstring) with ``sizes``; campaign outputs go to
     ``work_dir`` (default: a temporary folder, removed afterwards). ``log`` receives one line per stage.
-    ``campaign``: a campaign file also RUN with 2 workers for ``campaign_rtf`` (``campaign_file_rtf``)."""
+    ``campaign``: a campaign file also RUN with 2 workers for ``campaign_rtf`` (``campaign_file_rtf``), its
+    logs then replayed on 2 workers; ``dask``: a campaign file RUN on a Dask ``LocalCluster`` of 1 and 2
+    workers (``testbed.bench.dask_scaling``)."""
     stages = _Stages(log or (lambda s: None))
     machine = machine_info()
     details: dict[str, Any] = {"sizes": asdict(sizes)}
@@ -138,6 +143,17 @@ def run_bench(
             if campaign is not None
             else None
         )
+        dk = (
+            stages.run(
+                "dask",
+                f"campaign {dask} on a Dask LocalCluster of 1, then 2 workers ...",
+                dask_scaling,
+                dask,
+                wd / "dask",
+            )
+            if dask is not None
+            else None
+        )
     su = stages.run(
         "startup",
         "start-up of the compiled kernels in fresh processes ...",
@@ -164,6 +180,7 @@ def run_bench(
             "pybullet_call_us": calls,
             "kernel_startup": su,
             **({"campaign_file": cfile} if cfile is not None else {}),
+            **({"dask_scaling": dk} if dk is not None else {}),
             "stages_s": stages.seconds,
             "bench_wall_s": time.perf_counter() - t_start,
             "warnings": _warnings(rt, by_contact),
@@ -176,6 +193,7 @@ def run_bench(
         *estimator_figures(ec),
         *campaign_figures(camp, rp, ex, rt, paper),
         *(campaign_file_figures(cfile) if cfile is not None else []),
+        *(dask_figures(dk) if dk is not None else []),
         *startup_figures(su),
     ]
     check_figures(figs)

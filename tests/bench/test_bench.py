@@ -183,6 +183,10 @@ def test_campaign_rtf_is_measured_on_the_campaign_file(tmp_path):
     assert cf["campaign_rtf"] == pytest.approx(cf["simulated_s"] / cf["wall_s"])
     fig = campaign_file_figures(cf)[0]
     assert fig.key == "campaign_rtf" and fig.target == 25.0 and fig.sense == "min"
+    # then its logs replayed, measured: the replay target is judged only on the paper campaign
+    assert cf["replay_rows"] > 0 and cf["replay_s"] > 0 and not cf["is_paper"]
+    replay_fig = next(x for x in campaign_file_figures(cf) if x.key == "campaign_replay_s")
+    assert replay_fig.target is None and replay_fig.value == cf["replay_s"]
     with pytest.raises(Exception, match="not empty"):
         campaign_file_rtf(f, tmp_path / "out")
 
@@ -192,3 +196,41 @@ def test_cli_bad_campaign_file_fails_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert status == 2
     assert len(err.splitlines()) == 1 and "missing.toml" in err
+
+
+def test_dask_scaling_runs_the_file_on_1_and_2_workers_and_projects(tmp_path):
+    """``--dask FILE``: the file RUN on a LocalCluster of 1 and 2 workers, every run of it done in each
+    pass; the overhead and projection follow the module's model exactly."""
+    pytest.importorskip("dask.distributed")
+    from testbed.bench.dask_scaling import dask_scaling, project
+    from testbed.bench.figures import dask_figures
+
+    f = tmp_path / "tiny.toml"
+    f.write_text(
+        '[campaign]\nname = "tiny"\n[grid]\nmanoeuvres = ["dlc"]\nloadings = ["full", "upward"]\n'
+        'speeds_kmh = [60.0]\nsensors = ["ideal"]\n[run]\nduration_s = 0.2\nsettle_s = 0.1\n'
+        'estimators = ["static_ay"]\n',
+        encoding="utf-8",
+    )
+    dk = dask_scaling(f, tmp_path / "dask")
+    p1, p2 = dk["passes"]
+    assert (p1["workers"], p2["workers"], dk["runs"]) == (1, 2, 2)
+    for p in (p1, p2):
+        assert len(list((tmp_path / "dask" / f"dask-{p['workers']}w" / "runs").glob("*.mcap"))) == 2
+        slots = p["workers"] * (p["wall_s"] - p["cluster_start_s"])
+        assert p["overhead_per_run_s"] == pytest.approx((slots - p["run_s_sum"]) / 2)
+    assert dk["speedup"] == pytest.approx(p1["wall_s"] / p2["wall_s"])
+    assert dk["efficiency"] == pytest.approx(dk["speedup"] / 2)
+    t, o, t0 = dk["run_s_mean"], dk["overhead_per_run_s"], dk["fixed_s"]
+    assert dk["projection"]["8"] == pytest.approx(t0 + max(t + o, 2 * (t + o) / 16))
+    assert project(160, 1.0, 0.5, 3.0, machines=4, cores=2) == pytest.approx(3.0 + 160 * 1.5 / 8)
+    assert {x.key for x in dask_figures(dk)} >= {"dask_speedup", "dask_efficiency", "dask_overhead_per_run_s"}
+    with pytest.raises(ValueError, match="positive"):
+        project(10, 1.0, 0.0, 0.0, machines=0, cores=2)
+
+
+def test_the_scaling_campaign_has_500_runs():
+    from testbed.experiment.campaign import load_campaign
+
+    camp = load_campaign(Path(__file__).resolve().parents[2] / "campaigns" / "scaling.toml")
+    assert len(camp.runs) == 500 and len(set(camp.run_ids)) == 500
