@@ -104,18 +104,27 @@ def campaign_throughput(sizes: BenchSizes, work_dir: str | os.PathLike[str]) -> 
 
 
 def paper_shape() -> dict[str, Any]:
-    """Runs, recorded and settling seconds of ``campaigns/paper.toml`` (or the values it was written
-    with, if the file is not beside this package)."""
+    """Runs, longest recorded and settling seconds, and the totals of recorded and of physics
+    (settling + recorded) seconds over all runs of ``campaigns/paper.toml`` (or the values it was
+    first written with, if the file is not beside this package)."""
     try:
         from testbed.experiment.campaign import load_campaign
 
         camp = load_campaign(_PAPER_CAMPAIGN, check_estimators=False)
     except Exception:  # an installed package without the campaigns folder: the file's values
-        return {**_PAPER_FALLBACK, "source": "built-in (campaigns/paper.toml not found)"}
+        n, d, st = _PAPER_FALLBACK["runs"], _PAPER_FALLBACK["duration_s"], _PAPER_FALLBACK["settle_s"]
+        return {
+            **_PAPER_FALLBACK,
+            "recorded_s_total": n * d,
+            "physics_s_total": n * (d + st),
+            "source": "built-in (campaigns/paper.toml not found)",
+        }
     return {
         "runs": len(camp.runs),
         "duration_s": max(c.duration_s for c in camp.runs),
         "settle_s": max(c.settle_s for c in camp.runs),
+        "recorded_s_total": sum(c.duration_s for c in camp.runs),
+        "physics_s_total": sum(c.duration_s + c.settle_s for c in camp.runs),
         "source": str(_PAPER_CAMPAIGN),
     }
 
@@ -123,53 +132,57 @@ def paper_shape() -> dict[str, Any]:
 def extrapolate_paper(
     camp: dict[str, Any], realtime: dict[str, Any], replay_long: dict[str, Any], paper: dict[str, Any]
 ) -> dict[str, Any]:
-    """The paper campaign's wall time with 2 workers, and its replay time: EXTRAPOLATED, not run.
+    """The paper campaign's wall time with 2 workers, and its replay time on 2 workers: EXTRAPOLATED,
+    not run (``llt-testbed bench --campaign campaigns/paper.toml`` runs it).
 
-    - Per paper run: the measured campaign task of the real-time run (``realtime["run_wall_s"]``:
-      ``execute_run`` of a paper-length double lane change, in a worker) plus the small campaign's
-      per-run cost outside ``execute_run`` (its 1-worker wall / runs minus its tasks' mean
-      ``wall_time_s``: process spawn, imports, pool, bookkeeping). If the real-time run is not paper
-      length (``--quick``), its task time is scaled by the physics time (settle + duration), which
-      errs on the slow side. Every run is taken at full length (a rollover ends a run early).
-    - 2 workers: ``runs × per-run / (2 × efficiency) + report``, the efficiency being the small
-      campaign's (whose fixed costs weigh more than the paper's: on the slow side), the report timed
-      on the small campaign (the paper's draws the same figures, from more rows).
-    - Replay: ``runs ×`` the measured replay time of the real-time run's log, scaled by recorded
-      duration if that run is not paper length.
+    - Per paper run: the small campaign's per-run cost outside ``execute_run`` (its 1-worker wall /
+      runs minus its tasks' mean ``wall_time_s``: process spawn, imports, pool, bookkeeping), plus the
+      real-time run's measured campaign task (``realtime["run_wall_s"]``: ``execute_run`` of a double
+      lane change, in a worker) per second of physics (settling + recorded) times that run's physics
+      seconds (``paper["physics_s_total"]``: the runs' lengths differ). Every run is taken at full
+      length (a rollover ends a run early: on the slow side).
+    - 2 workers: ``total / (2 × efficiency) + report``, the efficiency being the small campaign's
+      (whose fixed costs weigh more than the paper's: on the slow side), the report timed on the small
+      campaign (the paper's draws the same figures, from more rows).
+    - Replay: the measured replay time of the real-time run's log per recorded second, times the
+      paper runs' recorded seconds, over 2 workers at the same efficiency (``replay --workers``).
 
     ``paper_wall_2w_from_cpu_s`` is the same with the paper task's CPU time in place of its wall time
     (on a machine shared with other work, wall time also counts the waits for a core).
     """
     n = camp["runs"]
+    runs = paper["runs"]
     w1 = camp["w1"]
     exec_mean = statistics.fmean(w1["run_wall_s"]) if w1["run_wall_s"] else w1["wall_s"] / n
     fixed = max(w1["wall_s"] / n - exec_mean, 0.0)
     rc = realtime["config"]
-    physics_scale = (paper["settle_s"] + paper["duration_s"]) / (rc["settle_s"] + rc["duration_s"])
-    duration_scale = paper["duration_s"] / rc["duration_s"]
-    per_run = fixed + realtime["run_wall_s"] * physics_scale
+    rt_physics = rc["settle_s"] + rc["duration_s"]
+    physics_total = paper.get("physics_s_total", runs * (paper["settle_s"] + paper["duration_s"]))
+    recorded_total = paper.get("recorded_s_total", runs * paper["duration_s"])
+    task_total = realtime["run_wall_s"] / rt_physics * physics_total
     eff = camp["efficiency"]
-    replay_run_s = replay_long["wall_s"] / replay_long["logs"] * duration_scale
+    replay_1p = replay_long["wall_s"] / replay_long["logs"] / rc["duration_s"] * recorded_total
     extra = {}
     if "run_cpu_s" in realtime:  # the same with the task at its CPU time: what an unloaded machine gives
-        per_run_cpu = fixed + realtime["run_cpu_s"] * physics_scale
+        cpu_total = realtime["run_cpu_s"] / rt_physics * physics_total
         extra = {
-            "paper_run_from_cpu_s": per_run_cpu,
-            "paper_wall_2w_from_cpu_s": paper["runs"] * per_run_cpu / (2.0 * eff) + camp["report_s"],
+            "paper_run_from_cpu_s": fixed + cpu_total / runs,
+            "paper_wall_2w_from_cpu_s": (runs * fixed + cpu_total) / (2.0 * eff) + camp["report_s"],
         }
     return {
         **extra,
         "per_run_outside_task_s": fixed,
         "small_task_mean_s": exec_mean,
-        "paper_task_s": realtime["run_wall_s"] * physics_scale,
-        "physics_scale": physics_scale,
-        "paper_run_s": per_run,
+        "paper_task_s": task_total / runs,
+        "physics_scale": physics_total / runs / rt_physics,
+        "paper_run_s": fixed + task_total / runs,
         "efficiency": eff,
         "report_s": camp["report_s"],
-        "paper_wall_2w_s": paper["runs"] * per_run / (2.0 * eff) + camp["report_s"],
-        "paper_wall_1w_s": paper["runs"] * per_run + camp["report_s"],
-        "paper_replay_run_s": replay_run_s,
-        "paper_replay_s": paper["runs"] * replay_run_s,
+        "paper_wall_2w_s": (runs * fixed + task_total) / (2.0 * eff) + camp["report_s"],
+        "paper_wall_1w_s": runs * fixed + task_total + camp["report_s"],
+        "paper_replay_run_s": replay_1p / runs,
+        "paper_replay_1p_s": replay_1p,
+        "paper_replay_s": replay_1p / (2.0 * eff),
         "paper": paper,
     }
 

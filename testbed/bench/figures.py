@@ -252,19 +252,19 @@ def campaign_figures(
         ),
         Figure(
             "replay_paper_run_s",
-            "replay of one paper-length log",
+            "replay of a mean paper log, one process",
             ex["paper_replay_run_s"],
             "s",
-            note=f"{rt_s:g} s log" + ("" if rt_s == paper["duration_s"] else f", scaled to {paper['duration_s']:g} s"),
+            note=f"from a {rt_s:g} s log, per recorded second: {paper['recorded_s_total'] / paper['runs']:.1f} s",
         ),
         Figure(
             "paper_replay_s",
-            "replay of the paper campaign (EXTRAPOLATED)",
+            "replay of the paper campaign, 2 workers (EXTRAPOLATED)",
             ex["paper_replay_s"],
             "s",
             TARGET_PAPER_REPLAY_S,
             "max",
-            note=f"{paper['runs']} x the paper-length log",
+            note=f"{paper['runs']} logs, {ex['paper_replay_1p_s']:.1f} s in one process / (2 x {ex['efficiency']:.2f})",
         ),
         Figure(
             "worker_peak_rss_mb",
