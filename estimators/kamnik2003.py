@@ -28,12 +28,13 @@ Discretisation (not Euler: ω_n Δt ≈ 0.37 at 0.1 s): the state is propagated 
 obtained by integrating the variational equation dΦ/dt = A(x(t)) Φ with the same RK4 stages (a
 Runge-Kutta map and its derivative commute, so this is exact to rounding, not an approximation).
 The discrete process noise Q_k is van Loan's exact integral ∫ e^(Aτ) Q_c e^(Aᵀτ) dτ over the step for the
-continuous model linearised at the current estimate.
+continuous model linearised at the current estimate (in the filter: its Taylor series summed to rounding,
+``_process_noise_series``; ``discrete_process_noise`` is the 12×12 exponential it is tested against).
 
-Equations 27-31 are filterpy 2.0's ``ExtendedKalmanFilter`` (Joseph-form covariance update).
+Equations 27-31 are filterpy 2.0's ``ExtendedKalmanFilter`` (Joseph-form covariance update); ``TrailerEKF``
+writes filterpy's predict and update equations out, with the model on Python floats, for speed (issue 14).
 
-(Just over 500 lines: the paper's trailer estimator in one place, each function next to the equation
-number it implements.)
+(The paper's trailer estimator in one place, each function next to the equation number it implements.)
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from ._sample import read_field
 from .base import Estimate, Estimator
@@ -89,6 +91,7 @@ MEASUREMENT_FIELDS: tuple[str, ...] = (
 
 _NX = 6
 _NZ = 5
+_EYES = tuple(np.eye(m) for m in range(_NZ + 1))  # identities of the update's S⁻¹ (dgesv(S, I))
 
 
 def _vec(x, n: int, what: str) -> np.ndarray:
@@ -133,50 +136,116 @@ def process_jacobian(x, p: NominalParams) -> np.ndarray:
     return a
 
 
+def _roll_coefficients(p: NominalParams) -> tuple[float, float, float, float]:
+    """Eq. 17 divided by I_x + m_s h_r²: φ̈ = c_grav sin φ + c_ay A_y cos φ − c_k φ − c_c φ̇."""
+    j = p.roll_inertia_about_axis_kg_m2
+    return (
+        p.sprung_mass_kg * p.g_mps2 * p.cg_to_roll_axis_m / j,
+        p.sprung_mass_kg * p.cg_to_roll_axis_m / j,
+        p.roll_stiffness_nm_per_rad / j,
+        p.roll_damping_nms_per_rad / j,
+    )
+
+
+def _rk4(
+    x: list[float], coef: tuple[float, float, float, float], dt_s: float, substeps: int
+) -> tuple[tuple[float, float, float, float, float, float], tuple[complex, complex, complex, complex, float]]:
+    """``discrete_process`` on Python floats: the same RK4 stages, operation for operation (bit-identical).
+
+    Returns the next state and the entries of F that are not those of the identity. F's structure, from
+    A's (``process_jacobian``): rows 3 and 5 stay unit rows, rows 2 and 4 are unit rows plus F[2,3] = F[4,5],
+    and rows 0, 1 have entries in columns 0, 1, 4, 5 only. Those eight are carried as four complex numbers,
+    column 0 + i column 1 and column 4 + i column 5 of rows 0 and 1, so that one complex multiply by a real
+    stage coefficient does two columns; its parts are exactly the two real products (x·c − y·0 = x·c).
+    """
+    c_grav, c_ay, c_k, c_c = coef
+    phi, dphi, ax, dax, ay, day = x
+    h = dt_s / substeps
+    hh = 0.5 * h
+    h6 = h / 6.0
+    a11 = -c_c
+    m0a, m1a, m0b, m1b = 1.0 + 0j, 1j, 0j, 0j  # F[0,0] + iF[0,1], F[1,0] + iF[1,1], F[0,4] + iF[0,5], F[1,4] + iF[1,5]
+    p45 = 0.0  # F[4,5] = F[2,3]
+    cos, sin = math.cos, math.sin
+    for _ in range(substeps):
+        c, s = cos(phi), sin(phi)
+        cay = c_ay * ay
+        k1p, k1d = dphi, c_grav * s + cay * c - c_k * phi - c_c * dphi
+        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
+        l1_0a, l1_1a = m1a, a10 * m0a + a11 * m1a
+        l1_0b, l1_1b = m1b, a10 * m0b + a11 * m1b + a14 * complex(1.0, p45)
+
+        phi2, dphi2, ay2, p452 = phi + hh * k1p, dphi + hh * k1d, ay + hh * day, p45 + hh * 1.0
+        m0a2, m1a2, m0b2, m1b2 = m0a + hh * l1_0a, m1a + hh * l1_1a, m0b + hh * l1_0b, m1b + hh * l1_1b
+        c, s = cos(phi2), sin(phi2)
+        cay = c_ay * ay2
+        k2p, k2d = dphi2, c_grav * s + cay * c - c_k * phi2 - c_c * dphi2
+        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
+        l2_0a, l2_1a = m1a2, a10 * m0a2 + a11 * m1a2
+        l2_0b, l2_1b = m1b2, a10 * m0b2 + a11 * m1b2 + a14 * complex(1.0, p452)
+
+        phi3, dphi3 = phi + hh * k2p, dphi + hh * k2d  # A_y and F[4,5] as in stage 2
+        m0a3, m1a3, m0b3, m1b3 = m0a + hh * l2_0a, m1a + hh * l2_1a, m0b + hh * l2_0b, m1b + hh * l2_1b
+        c, s = cos(phi3), sin(phi3)
+        k3p, k3d = dphi3, c_grav * s + cay * c - c_k * phi3 - c_c * dphi3
+        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
+        l3_0a, l3_1a = m1a3, a10 * m0a3 + a11 * m1a3
+        l3_0b, l3_1b = m1b3, a10 * m0b3 + a11 * m1b3 + a14 * complex(1.0, p452)
+
+        phi4, dphi4, ay4, p454 = phi + h * k3p, dphi + h * k3d, ay + h * day, p45 + h * 1.0
+        m0a4, m1a4, m0b4, m1b4 = m0a + h * l3_0a, m1a + h * l3_1a, m0b + h * l3_0b, m1b + h * l3_1b
+        c, s = cos(phi4), sin(phi4)
+        cay = c_ay * ay4
+        k4p, k4d = dphi4, c_grav * s + cay * c - c_k * phi4 - c_c * dphi4
+        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
+        l4_0a, l4_1a = m1a4, a10 * m0a4 + a11 * m1a4
+        l4_0b, l4_1b = m1b4, a10 * m0b4 + a11 * m1b4 + a14 * complex(1.0, p454)
+
+        phi = phi + h6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+        dphi = dphi + h6 * (k1d + 2.0 * k2d + 2.0 * k3d + k4d)
+        ax = ax + h6 * (dax + 2.0 * dax + 2.0 * dax + dax)
+        ay = ay + h6 * (day + 2.0 * day + 2.0 * day + day)
+        m0a = m0a + h6 * (l1_0a + 2.0 * l2_0a + 2.0 * l3_0a + l4_0a)
+        m1a = m1a + h6 * (l1_1a + 2.0 * l2_1a + 2.0 * l3_1a + l4_1a)
+        m0b = m0b + h6 * (l1_0b + 2.0 * l2_0b + 2.0 * l3_0b + l4_0b)
+        m1b = m1b + h6 * (l1_1b + 2.0 * l2_1b + 2.0 * l3_1b + l4_1b)
+        p45 = p45 + h6 * (1.0 + 2.0 * 1.0 + 2.0 * 1.0 + 1.0)
+    return (phi, dphi, ax, dax, ay, day), (m0a, m1a, m0b, m1b, p45)
+
+
+def _f_matrix(fe: tuple[complex, complex, complex, complex, float]) -> np.ndarray:
+    """F (6, 6) from ``_rk4``'s entries."""
+    m0a, m1a, m0b, m1b, p45 = fe
+    return np.array(
+        [
+            [m0a.real, m0a.imag, 0.0, 0.0, m0b.real, m0b.imag],
+            [m1a.real, m1a.imag, 0.0, 0.0, m1b.real, m1b.imag],
+            [0.0, 0.0, 1.0, p45, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 1.0, p45],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
 def discrete_process(x, p: NominalParams, dt_s: float, substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """x_{k+1} = f(x_k) by RK4 over ``substeps`` sub-steps, and F = ∂x_{k+1}/∂x_k (6, 6).
 
     F is integrated with the same RK4 stages from the variational equation dΦ/dt = A(x(t)) Φ, so it is
-    the exact derivative of the discrete map (checked against finite differences in the tests).
+    the exact derivative of the discrete map (checked against finite differences in the tests). The stages
+    are ``process_rhs`` / ``process_jacobian`` inlined on Python floats, using A's sparsity (``_rk4``).
     """
-    xk = _vec(x, _NX, "x").copy()
-    phi_m = np.eye(_NX)
-    h = dt_s / substeps
-    # eq. 17 coefficients, once per call (the stages below are process_rhs / process_jacobian inlined)
-    j = p.roll_inertia_about_axis_kg_m2
-    c_grav = p.sprung_mass_kg * p.g_mps2 * p.cg_to_roll_axis_m / j
-    c_ay = p.sprung_mass_kg * p.cg_to_roll_axis_m / j
-    c_k = p.roll_stiffness_nm_per_rad / j
-    c_c = p.roll_damping_nms_per_rad / j
-
-    def stage(xs: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        phi, dphi, _ax, dax, ay, day = xs
-        c, s = math.cos(phi), math.sin(phi)
-        f = np.array([dphi, c_grav * s + c_ay * ay * c - c_k * phi - c_c * dphi, dax, 0.0, day, 0.0])
-        a10, a11, a14 = c_grav * c - c_ay * ay * s - c_k, -c_c, c_ay * c
-        dm = np.zeros((_NX, _NX))  # A(x) @ ms, using A's sparsity
-        dm[0] = ms[1]
-        dm[1] = a10 * ms[0] + a11 * ms[1] + a14 * ms[4]
-        dm[2] = ms[3]
-        dm[4] = ms[5]
-        return f, dm
-
-    for _ in range(substeps):
-        k1, l1 = stage(xk, phi_m)
-        k2, l2 = stage(xk + 0.5 * h * k1, phi_m + 0.5 * h * l1)
-        k3, l3 = stage(xk + 0.5 * h * k2, phi_m + 0.5 * h * l2)
-        k4, l4 = stage(xk + h * k3, phi_m + h * l3)
-        xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        phi_m = phi_m + (h / 6.0) * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
-    return xk, phi_m
+    xk, fe = _rk4(_vec(x, _NX, "x").tolist(), _roll_coefficients(p), float(dt_s), int(substeps))
+    return np.array(xk), _f_matrix(fe)
 
 
 def expm_small(m: np.ndarray) -> np.ndarray:
     """Matrix exponential of a small square matrix by scaling and squaring with an 18-term Taylor series.
 
     Pure numpy products: ``scipy.linalg.expm`` on the 12×12 van Loan matrix runs ~14× slower when
-    OpenBLAS threads compete on a loaded machine (measured: 0.19 ms vs 0.014 ms), and this runs every
-    filter step. After scaling, ‖m/2^s‖₁ ≤ 0.5, so the truncation error is < 0.5^19/19! ≈ 2e-23
+    OpenBLAS threads compete on a loaded machine (measured: 0.19 ms vs 0.014 ms). The filter's step uses
+    ``_process_noise_series`` and this only for steps that series does not converge on. After scaling,
+    ‖m/2^s‖₁ ≤ 0.5, so the truncation error is < 0.5^19/19! ≈ 2e-23
     relative, below rounding; checked against scipy in the tests.
     """
     n = m.shape[0]
@@ -209,6 +278,79 @@ def discrete_process_noise(a_c: np.ndarray, qc: np.ndarray, dt_s: float) -> np.n
     phi = e[n:, n:].T
     q = phi @ e[:n, n:]
     return 0.5 * (q + q.T)
+
+
+_SERIES_TOL = 2.0**-56  # a term below this fraction of every partial sum it adds to: the rest is below rounding
+_SERIES_MAX_TERMS = 40
+
+
+def _process_noise_series(
+    a10: float, a11: float, a14: float, q_roll: float, q_ax: float, q_ay: float, dt_s: float
+) -> np.ndarray | None:
+    """``discrete_process_noise(process_jacobian(x), qc, dt_s)`` for this model's A and diagonal Q_c, by series.
+
+    A's only state-dependent entries are a10 = ∂φ̈/∂φ, a11 = ∂φ̈/∂φ̇ and a14 = ∂φ̈/∂A_y. The (A_x, Ȧ_x) pair is
+    decoupled: its block is q_ax [[Δt³/3, Δt²/2], [Δt²/2, Δt]]. For (φ, φ̇, A_y, Ȧ_y), Q_k = Σ_k Δt^(k+1)/(k+1)!
+    L^k(Q_c) with L(M) = A M + M Aᵀ (the Taylor series of van Loan's integral), summed on Python floats over
+    the ten entries of the symmetric 4×4 block until a term is below ``_SERIES_TOL`` of every nonzero partial
+    sum (12-23 terms at Δt = 0.1 s; agrees with the 12×12 van Loan exponential to a few 1e-15, tested).
+    ``None`` if it has not converged in ``_SERIES_MAX_TERMS`` terms (a long step, a stiff A): the caller then
+    uses ``discrete_process_noise``.
+    """
+    t00 = t01 = t02 = t03 = t12 = t13 = t22 = t23 = 0.0
+    t11, t33 = dt_s * q_roll, dt_s * q_ay
+    s00, s01, s02, s03, s11, s12, s13, s22, s23 = t00, t01, t02, t03, t11, t12, t13, t22, t23
+    tol = _SERIES_TOL
+    for k in range(1, _SERIES_MAX_TERMS):
+        f = dt_s / (k + 1)
+        # L(T) on the upper triangle (indices 0..3 = φ, φ̇, A_y, Ȧ_y), times Δt/(k+1); L(T)[3,3] = 0
+        t00, t01, t02, t03, t11, t12, t13, t22, t23, t33 = (
+            f * (2.0 * t01),
+            f * (t11 + a10 * t00 + a11 * t01 + a14 * t02),
+            f * (t12 + t03),
+            f * t13,
+            f * (2.0 * (a10 * t01 + a11 * t11 + a14 * t12)),
+            f * (a10 * t02 + a11 * t12 + a14 * t22 + t13),
+            f * (a10 * t03 + a11 * t13 + a14 * t23),
+            f * (2.0 * t23),
+            f * t33,
+            0.0,
+        )
+        s00 += t00
+        s01 += t01
+        s02 += t02
+        s03 += t03
+        s11 += t11
+        s12 += t12
+        s13 += t13
+        s22 += t22
+        s23 += t23
+        if (
+            k >= 3
+            and abs(t00) <= tol * abs(s00)
+            and abs(t01) <= tol * abs(s01)
+            and abs(t02) <= tol * abs(s02)
+            and abs(t03) <= tol * abs(s03)
+            and abs(t11) <= tol * abs(s11)
+            and abs(t12) <= tol * abs(s12)
+            and abs(t13) <= tol * abs(s13)
+        ):  # t22, t23 (and t33) vanish after the third term
+            break
+    else:
+        return None
+    s33 = dt_s * q_ay
+    dt2 = dt_s * dt_s
+    x22, x23, x33 = q_ax * (dt2 * dt_s) / 3.0, q_ax * dt2 / 2.0, q_ax * dt_s
+    return np.array(
+        [
+            [s00, s01, 0.0, 0.0, s02, s03],
+            [s01, s11, 0.0, 0.0, s12, s13],
+            [0.0, 0.0, x22, x23, 0.0, 0.0],
+            [0.0, 0.0, x23, x33, 0.0, 0.0],
+            [s02, s12, 0.0, 0.0, s22, s23],
+            [s03, s13, 0.0, 0.0, s23, s33],
+        ]
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -520,7 +662,16 @@ class TrailerEKF(ExtendedKalmanFilter):
     ``predict()`` propagates by ``discrete_process`` (``predict_x`` is overridden and sets ``F`` and
     ``Q`` for the step); ``update_rows(z, rows)`` fuses the measurement rows ``rows`` (indices into
     ``MEASUREMENT_FIELDS``) of a (5,) vector, so an invalid LLT_A or a dropped sensor is skipped, not
-    trusted. Prior, posterior, innovation ``y``, ``S`` and ``K`` stay inspectable as in filterpy.
+    trusted. Prior, posterior, innovation ``y``, ``S``, ``SI`` and ``K`` stay inspectable as in filterpy.
+
+    Cost (issue 14): ``predict`` and the measurement update are filterpy's equations written out here
+    rather than called, with the model evaluated on Python floats from constants computed once per filter:
+    ``predict`` is filterpy's ``predict`` (``P = F P Fᵀ + Q``, the same ``dot`` calls) with ``predict_x`` on
+    ``_rk4`` (bit-identical to ``discrete_process``) and Q from ``_process_noise_series`` (van Loan's
+    integral by its Taylor series, to rounding; ``discrete_process_noise`` if that does not converge);
+    ``_update`` is filterpy's ``update`` (the same ``dot`` calls, Joseph form, the same attributes set)
+    with h(x) and H evaluated once per sample for the innovation gate and the update, and S⁻¹ by LAPACK's
+    ``dgesv`` instead of ``scipy.linalg.inv`` (equal to rounding).
     """
 
     def __init__(
@@ -538,18 +689,54 @@ class TrailerEKF(ExtendedKalmanFilter):
         self.x_post, self.P_post = self.x.copy(), self.P.copy()
         self.rows: tuple[int, ...] = ()
         self.step_s = self.dt_s  # the length of the next predict (``predict_over`` sets it)
+        # constants of the model, once per filter (the expressions of the module's functions, same rounding)
+        p = params
+        self._coef = _roll_coefficients(p)
+        j = p.roll_inertia_about_axis_kg_m2
+        self._a = (
+            p.sprung_mass_kg * p.g_mps2 * p.cg_to_roll_axis_m,
+            p.sprung_mass_kg * p.cg_to_roll_axis_m,
+            p.roll_stiffness_nm_per_rad,
+            j,
+            -p.roll_damping_nms_per_rad / j,
+        )
+        self._qc = (tuning.q_roll_rad2ps3, tuning.q_ax_m2ps5, tuning.q_ay_m2ps5)
+        self._g = p.g_mps2
+        self._two_kf, self._two_kr, self._track = (
+            2.0 * p.roll_stiffness_front_nm_per_rad,
+            2.0 * p.roll_stiffness_rear_nm_per_rad,
+            p.track_m,
+        )
+        self._k2t_f, self._k2t_r = self._two_kf / p.track_m, self._two_kr / p.track_m
+        self._two_zr, self._g_track = 2.0 * p.roll_axis_height_m, p.g_mps2 * p.track_m
+        self._dllt_day = self._two_zr / self._g_track
+        lb, la = p.trailer_wheelbase_m, p.tractor_wheelbase_m
+        self._front = (p.sprung_mass_kg, p.g_mps2 * p.trailer_cg_to_axles_m, p.cg_height_m, lb)
+        self._front_a = (p.tractor_mass_kg, p.g_mps2 * p.tractor_cg_to_front_axle_m, p.tractor_cg_height_m, la)
+        self._rear = (p.sprung_mass_kg, p.g_mps2 * p.trailer_cg_to_kingpin_m, p.cg_height_m, lb)
+        self._dfront_dax = -p.sprung_mass_kg * p.cg_height_m / lb + p.tractor_mass_kg * p.tractor_cg_height_m / la
+        self._drear_dax = p.sprung_mass_kg * p.cg_height_m / lb
 
     def predict_x(self, u=0) -> None:
         """Nonlinear process (RK4) and, for the covariance step that follows, F and van Loan's Q."""
         assert self.x.shape == (_NX, 1), self.x.shape
-        xk = self.x[:, 0]
-        x_next, f = discrete_process(xk, self.params, self.step_s, self.tuning.substeps)
-        self.F = f
-        self.Q = discrete_process_noise(process_jacobian(xk, self.params), self.tuning.qc, self.step_s)
-        self.x = x_next.reshape(_NX, 1)
+        xl = self.x[:, 0].tolist()
+        dt = self.step_s
+        x_next, fe = _rk4(xl, self._coef, dt, self.tuning.substeps)
+        self.F = _f_matrix(fe)
+        mg_hr, m_hr, k_roll, j, a11 = self._a
+        c, s = math.cos(xl[0]), math.sin(xl[0])
+        # process_jacobian's a10, a11, a14, same expressions
+        q = _process_noise_series((mg_hr * c - m_hr * xl[4] * s - k_roll) / j, a11, m_hr * c / j, *self._qc, dt)
+        self.Q = q if q is not None else discrete_process_noise(process_jacobian(xl, self.params), self.tuning.qc, dt)
+        self.x = np.array(x_next).reshape(_NX, 1)
 
     def predict(self, u=0) -> None:
-        super().predict(u)
+        """filterpy's ``predict`` (``predict_x``, then P = F P Fᵀ + Q, then the prior saved)."""
+        self.predict_x(u)
+        self.P = np.dot(self.F, self.P).dot(self.F.T) + self.Q
+        self.x_prior = np.copy(self.x)
+        self.P_prior = np.copy(self.P)
         assert self.x.shape == (_NX, 1) and self.P.shape == (_NX, _NX), (self.x.shape, self.P.shape)
 
     def predict_over(self, elapsed_s: float) -> int:
@@ -567,21 +754,52 @@ class TrailerEKF(ExtendedKalmanFilter):
             self.step_s = self.dt_s
         return n
 
+    def _front_load(self, ax: float) -> float:
+        m, g_l, h, lb = self._front
+        ma, g_la, ha, la = self._front_a
+        return m * (g_l - h * ax) / lb + ma * (g_la + ha * ax) / la
+
+    def _linearise(self) -> tuple[list[float], np.ndarray]:
+        """h(x̂) (as ``measurement``) and H (as ``measurement_jacobian``) at the current state."""
+        phi, dphi, ax, _dax, ay, _day = self.x[:, 0].tolist()
+        c, s, g = math.cos(phi), math.sin(phi), self._g
+        f = self._front_load(ax)
+        llt_a = self._two_kf * phi / (self._track * f) + self._two_zr * ay / self._g_track
+        hx = [dphi, ax, ay * c + g * s, -ay * s + g * c, llt_a]
+        k2t = self._k2t_f
+        h = np.array(
+            [
+                [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                [-ay * s + g * c, 0.0, 0.0, 0.0, c, 0.0],
+                [-ay * c - g * s, 0.0, 0.0, 0.0, -s, 0.0],
+                [k2t / f, 0.0, -k2t * phi * self._dfront_dax / f**2, 0.0, self._dllt_day, 0.0],
+            ]
+        )
+        return hx, h
+
+    def _gate(
+        self, z: list[float], rows: list[int], threshold: float
+    ) -> tuple[tuple[int, ...], tuple[int, ...], tuple[list[float], np.ndarray]]:
+        """``gate_rows`` on a list z, also returning (h(x̂), H) for ``_update``."""
+        lin = self._linearise()
+        if not rows:
+            return (), (), lin
+        hx, h = lin
+        pht = np.dot(self.P, h.T)
+        s_diag = (np.dot(h, pht) + self.R).diagonal().tolist()
+        accepted: list[int] = []
+        rejected: list[int] = []
+        for i in rows:
+            y = z[i] - hx[i]
+            (accepted if y * y <= threshold * s_diag[i] else rejected).append(i)
+        return tuple(accepted), tuple(rejected), lin
+
     def gate_rows(self, z: np.ndarray, rows, threshold: float) -> tuple[tuple[int, ...], tuple[int, ...]]:
         """Innovation gate: split ``rows`` into (accepted, rejected) by y_i² / S_ii ≤ ``threshold``, with
         y = z − h(x̂⁻) and S = H P⁻ Hᵀ + R at the current (predicted) state, one row at a time."""
-        zv = _vec(z, _NZ, "z")
-        idx = [int(i) for i in rows]
-        if not idx:
-            return (), ()
-        xv = self.x[:, 0]
-        y = zv[idx] - measurement(xv, self.params)[idx]
-        h = measurement_jacobian(xv, self.params)[idx, :]
-        s_diag = np.einsum("ij,jk,ik->i", h, self.P, h) + np.diag(self.R)[idx]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ok = (y * y) <= threshold * s_diag
-        accepted = tuple(i for i, good in zip(idx, ok) if good)
-        rejected = tuple(i for i, good in zip(idx, ok) if not good)
+        zv = _vec(z, _NZ, "z").tolist()
+        accepted, rejected, _lin = self._gate(zv, [int(i) for i in rows], threshold)
         return accepted, rejected
 
     def healthy(self) -> bool:
@@ -590,25 +808,40 @@ class TrailerEKF(ExtendedKalmanFilter):
 
     def update_rows(self, z: np.ndarray, rows) -> None:
         """Measurement update with the rows ``rows`` of z (5,); no update if ``rows`` is empty."""
-        zv = _vec(z, _NZ, "z")
-        idx = np.asarray(tuple(rows), dtype=int)
-        self.rows = tuple(int(i) for i in idx)
-        if idx.size == 0:
-            self.update(None, self._h_jac, self._hx)
+        zv = _vec(z, _NZ, "z").tolist()
+        self._update(zv, [int(i) for i in rows], self._linearise())
+
+    def _update(self, z: list[float], rows: list[int], lin: tuple[list[float], np.ndarray]) -> None:
+        """filterpy's ``update`` for the rows ``rows`` of z, with h(x̂) and H = ``lin`` (``_linearise``)."""
+        self.rows = tuple(rows)
+        m = len(rows)
+        if m == 0:
+            ExtendedKalmanFilter.update(self, None, None, None)
             return
-        z_col = zv[idx].reshape(idx.size, 1)
-        self.update(z_col, self._h_jac, self._hx, R=self.R[np.ix_(idx, idx)], args=(idx,), hx_args=(idx,))
-        assert self.y.shape == (idx.size, 1), self.y.shape
+        hx, h_full = lin
+        if m == _NZ:
+            h, r = h_full, self.R
+        else:
+            h, r = h_full[rows], self.R[rows][:, rows]
+        pht = np.dot(self.P, h.T)
+        self.S = np.dot(h, pht) + r
+        _lu, _piv, si, info = _dgesv(self.S, _EYES[m])
+        if info != 0:
+            raise np.linalg.LinAlgError(f"singular innovation covariance S (LAPACK dgesv info {info})")
+        self.SI = si
+        self.K = pht.dot(si)
+        z_col = np.array([z[i] for i in rows]).reshape(m, 1)
+        self.y = np.array([z[i] - hx[i] for i in rows]).reshape(m, 1)
+        self.x = self.x + np.dot(self.K, self.y)
+        i_kh = self._I - np.dot(self.K, h)
+        self.P = np.dot(i_kh, self.P).dot(i_kh.T) + np.dot(self.K, r).dot(self.K.T)
+        self._log_likelihood = None
+        self._likelihood = None
+        self._mahalanobis = None
+        self.z = z_col
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
         assert self.x.shape == (_NX, 1) and self.P.shape == (_NX, _NX), (self.x.shape, self.P.shape)
-
-    def _hx(self, x_col: np.ndarray, idx=slice(None)) -> np.ndarray:
-        assert x_col.shape == (_NX, 1), x_col.shape
-        hz = measurement(x_col[:, 0], self.params)[idx]
-        return hz.reshape(hz.size, 1)
-
-    def _h_jac(self, x_col: np.ndarray, idx=slice(None)) -> np.ndarray:
-        assert x_col.shape == (_NX, 1), x_col.shape
-        return measurement_jacobian(x_col[:, 0], self.params)[idx, :]
 
     @property
     def nis(self) -> float:
@@ -619,9 +852,18 @@ class TrailerEKF(ExtendedKalmanFilter):
 
     def llt_b(self) -> tuple[float, float]:
         """LLT_B at the current estimate (eq. 22) and its variance J P Jᵀ."""
-        xv = self.x[:, 0]
-        j = llt_b_gradient(xv, self.params)
-        return float(llt_b_model(xv, self.params)), float(j @ self.P @ j)
+        phi, _dphi, ax, _dax, ay, _day = self.x[:, 0].tolist()
+        m, g_l, hcg, lb = self._rear
+        f = m * (g_l + hcg * ax) / lb
+        value = self._two_kr * phi / (self._track * f) + self._two_zr * ay / self._g_track
+        k2t = self._k2t_r
+        j0, j2, j4 = k2t / f, -k2t * phi * self._drear_dax / f**2, self._dllt_day
+        pl = self.P.tolist()
+        p0, p2, p4 = pl[0], pl[2], pl[4]
+        v0 = j0 * p0[0] + j2 * p2[0] + j4 * p4[0]
+        v2 = j0 * p0[2] + j2 * p2[2] + j4 * p4[2]
+        v4 = j0 * p0[4] + j2 * p2[4] + j4 * p4[4]
+        return value, v0 * j0 + v2 * j2 + v4 * j4
 
 
 # --------------------------------------------------------------------------------------------------
@@ -718,7 +960,7 @@ class Kamnik2003(Estimator):
             llt_a_variance(tractor, self.params, self.tuning, self._disagreement_mean) if tractor.valid else math.nan
         )
         use_a = tractor.valid and math.sqrt(var_a) <= self.tuning.max_llt_a_sd
-        z = np.array([*imu, tractor.llt_a if use_a else math.nan])
+        z = [*imu, tractor.llt_a if use_a else math.nan]
 
         fresh = False
         if self._t_prev is not None:
@@ -727,13 +969,14 @@ class Kamnik2003(Estimator):
                 fresh = True
         self._t_prev = t
         accepted_a = False
+        ekf = self.ekf
         try:
             if self._t_prev is not None and not fresh and elapsed > 0:
-                self.ekf.predict_over(elapsed)
+                ekf.predict_over(elapsed)
             if use_a:
-                self.ekf.R[4, 4] = var_a
+                ekf.R[4, 4] = var_a
             finite = [i for i in range(_NZ) if math.isfinite(z[i])]
-            accepted, gated = self.ekf.gate_rows(z, finite, self.tuning.gate_chi2)
+            accepted, gated, lin = ekf._gate(z, finite, self.tuning.gate_chi2)
             for i in gated:
                 self._gated_run[i] += 1
                 if self._gated_run[i] >= self.tuning.gate_reset_samples:
@@ -744,11 +987,11 @@ class Kamnik2003(Estimator):
             for i in accepted:
                 self._gated_run[i] = 0
             rows = sorted(accepted)
-            self.ekf.update_rows(np.nan_to_num(z), rows)
+            ekf._update(z, rows, lin)
             accepted_a = 4 in rows
-            ok = self.ekf.healthy()
+            ok = ekf.healthy()
             if ok:
-                llt_b, var_b = self.ekf.llt_b()
+                llt_b, var_b = ekf.llt_b()
                 ok = math.isfinite(llt_b) and math.isfinite(var_b)
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ValueError, ZeroDivisionError):
             ok = False

@@ -198,17 +198,25 @@ def axle_slip(
     l_ai_m: float = 0.0,
     beta_rad: float = 0.0,
 ) -> AxleSlip:
-    """Eq. 12 → 11 → 10 → 9 → 6 for one drive axle, with the validity tests of ``SlipValidity``."""
-    v_w_l, v_w_r = contact_point_speeds(v_cg_mps, yaw_rate_radps, params.track_m, l_ai_m, beta_rad)
-    v_r_l = rotational_speed(omega_l_radps, params.wheel_radius_m)
-    v_r_r = rotational_speed(omega_r_radps, params.wheel_radius_m)
-    s_l = longitudinal_slip(v_r_l, v_w_l)
-    s_r = longitudinal_slip(v_r_r, v_w_r)
-    mu_l = params.friction(s_l)
-    mu_r = params.friction(s_r)
-    llt = axle_llt(mu_l, mu_r)
+    """Eq. 12 → 11 → 10 → 9 → 6 for one drive axle, with the validity tests of ``SlipValidity``.
 
-    if not all(math.isfinite(v) for v in (omega_l_radps, omega_r_radps, v_cg_mps, yaw_rate_radps)):
+    Scalar arithmetic on Python floats (the array functions above, written out: a sample's handful of
+    numbers costs more in numpy's call overhead than in the arithmetic; issue 14).
+    """
+    v_w_l, v_w_r = contact_point_speeds(v_cg_mps, yaw_rate_radps, params.track_m, l_ai_m, beta_rad)
+    r0 = params.wheel_radius_m
+    v_r_l = omega_l_radps * r0
+    v_r_r = omega_r_radps * r0
+    s_l = (v_r_l - v_w_l) / v_r_l if v_r_l != 0.0 else math.nan  # eq. 10 (longitudinal_slip)
+    s_r = (v_r_r - v_w_r) / v_r_r if v_r_r != 0.0 else math.nan
+    c1, c2, c3 = params.friction_c1, params.friction_c2, params.friction_c3
+    mu_l = _friction(s_l, c1, c2, c3)
+    mu_r = _friction(s_r, c1, c2, c3)
+    total = mu_l + mu_r
+    llt = (mu_l - mu_r) / total if total != 0.0 else math.nan  # eq. 6 (axle_llt)
+
+    isfinite = math.isfinite
+    if not (isfinite(omega_l_radps) and isfinite(omega_r_radps) and isfinite(v_cg_mps) and isfinite(yaw_rate_radps)):
         reason = "missing"
     elif min(v_r_l, v_r_r, v_w_l, v_w_r) < validity.min_wheel_speed_mps:
         reason = "low_speed"
@@ -216,7 +224,7 @@ def axle_slip(
         reason = "low_slip"
     elif not (mu_l * mu_r > 0.0):
         reason = "opposite_friction"
-    elif abs(mu_l + mu_r) < validity.min_friction_sum:
+    elif abs(total) < validity.min_friction_sum:
         reason = "low_friction"
     elif not max(abs(mu_l), abs(mu_r)) <= validity.max_friction:
         reason = "high_friction"
@@ -225,6 +233,13 @@ def axle_slip(
     else:
         reason = "ok"
     return AxleSlip(axle, float(v_w_l), float(v_w_r), s_l, s_r, mu_l, mu_r, llt, reason == "ok", reason)
+
+
+def _friction(slip: float, c1: float, c2: float, c3: float) -> float:
+    """``friction_coefficient`` for one float: sgn(s) (c1 (1 − e^(−c2 |s|)) − c3 |s|); ``nan`` stays ``nan``."""
+    a = abs(slip)
+    sign = 1.0 if slip > 0.0 else (-1.0 if slip < 0.0 else slip)  # np.sign: ±0 and nan pass through
+    return sign * (c1 * (1.0 - math.exp(-c2 * a)) - c3 * a)
 
 
 def tractor_slip(
@@ -240,24 +255,34 @@ def tractor_slip(
     """
     v_cg = read_field(sample, "v_ref_mps", who)
     yaw_rate = read_field(sample, "yaw_rate_tractor_radps", who)
-    l_ai = {"drive1": params.l_a2_m, "drive2": params.l_a3_m}
-    axles = tuple(
+    axles = (
         axle_slip(
-            a,
-            read_field(sample, wheel_speed_field(f"{a}_l"), who),
-            read_field(sample, wheel_speed_field(f"{a}_r"), who),
+            "drive1",
+            read_field(sample, "omega_drive1_l_radps", who),
+            read_field(sample, "omega_drive1_r_radps", who),
             v_cg,
             yaw_rate,
             params,
             validity,
-            l_ai_m=l_ai[a],
-        )
-        for a in DRIVE_AXLES
+            l_ai_m=params.l_a2_m,
+        ),
+        axle_slip(
+            "drive2",
+            read_field(sample, "omega_drive2_l_radps", who),
+            read_field(sample, "omega_drive2_r_radps", who),
+            v_cg,
+            yaw_rate,
+            params,
+            validity,
+            l_ai_m=params.l_a3_m,
+        ),
     )
-    good = [ax.llt for ax in axles if ax.valid]
-    if good:
-        return TractorSlipResult(float(np.mean(good)), True, axles)
-    return TractorSlipResult(float(tractor_llt(axles[0].llt, axles[1].llt)), False, axles)
+    a2, a3 = axles
+    if a2.valid and a3.valid:
+        return TractorSlipResult((a2.llt + a3.llt) / 2.0, True, axles)  # np.mean of the two: (a + b) / 2
+    if a2.valid or a3.valid:
+        return TractorSlipResult(a2.llt if a2.valid else a3.llt, True, axles)
+    return TractorSlipResult(float(tractor_llt(a2.llt, a3.llt)), False, axles)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,10 +1,12 @@
 """Trailer EKF of kamnik2003: Jacobians, eq. 21/22 forms, discretisation, steady state, consistency."""
 
+import copy
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from scipy.linalg import expm
 from scipy.stats import chi2
 
@@ -12,6 +14,7 @@ from estimators.kamnik2003 import (
     Kamnik2003,
     Kamnik2003Tuning,
     TrailerEKF,
+    _process_noise_series,
     discrete_process,
     discrete_process_noise,
     expm_small,
@@ -101,6 +104,76 @@ def test_van_loan_noise_of_a_random_walk_is_the_closed_form():
     a = np.array([[0.0, 1.0], [0.0, 0.0]])
     q = discrete_process_noise(a, np.diag([0.0, 7.0]), 0.1)
     np.testing.assert_allclose(q, 7.0 * np.array([[0.1**3 / 3, 0.1**2 / 2], [0.1**2 / 2, 0.1]]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.01, 0.05, 0.113, 0.2])
+def test_noise_series_equals_van_loan(dt):
+    # TrailerEKF's Q (issue 14: the Taylor series of van Loan's integral on floats) against the 12x12
+    # exponential, over states beyond the typical ones (3x SCALE) and every step length predict_over makes.
+    tuning = Kamnik2003Tuning()
+    for x in random_states(20, 11) * 3.0:
+        a = process_jacobian(x, P)
+        q = _process_noise_series(
+            a[1, 0], a[1, 1], a[1, 4], tuning.q_roll_rad2ps3, tuning.q_ax_m2ps5, tuning.q_ay_m2ps5, dt
+        )
+        ref = discrete_process_noise(a, tuning.qc, dt)
+        assert q is not None
+        np.testing.assert_allclose(q, ref, rtol=1e-13, atol=0.0)
+        assert (q == q.T).all()
+
+
+def test_noise_series_defers_to_van_loan_for_a_long_step():
+    tuning = Kamnik2003Tuning()
+    a = process_jacobian(np.zeros(6), P)
+    assert _process_noise_series(a[1, 0], a[1, 1], a[1, 4], 0.02, 0.5, 10.0, 2.0) is None
+    f = TrailerEKF(P, 2.0, tuning)
+    f.predict()
+    np.testing.assert_array_equal(f.Q, discrete_process_noise(a, tuning.qc, 2.0))
+
+
+@pytest.mark.parametrize("rows", [(0, 1, 2, 3, 4), (0, 1, 2, 3), (2, 4), (4,), ()])
+def test_update_equals_filterpy_update(rows):
+    # TrailerEKF's own update (issue 14) is filterpy's ExtendedKalmanFilter.update: same x, P, S, K, y, z.
+    tuning = Kamnik2003Tuning()
+    ours = TrailerEKF(P, 0.1, tuning, x0=[0.03, 0.01, 0.2, 0.0, 2.0, 0.5])
+    ours.R[4, 4] = 0.03
+    for _ in range(3):
+        ours.predict()
+    ref = copy.deepcopy(ours)
+    z = np.array([0.02, 0.3, 2.4, 9.7, 0.35])
+    ours.update_rows(z, rows)
+    idx = list(rows)
+    if idx:
+        ExtendedKalmanFilter.update(
+            ref,
+            z[idx].reshape(-1, 1),
+            lambda xc: measurement_jacobian(xc[:, 0], P)[idx],
+            lambda xc: measurement(xc[:, 0], P)[idx].reshape(-1, 1),
+            R=ref.R[np.ix_(idx, idx)],
+        )
+        for name in ("S", "SI", "K", "y", "z"):
+            np.testing.assert_allclose(getattr(ours, name), getattr(ref, name), rtol=1e-12, atol=1e-15, err_msg=name)
+    else:
+        ExtendedKalmanFilter.update(ref, None, None, None)
+    for name in ("x", "P", "x_post", "P_post", "x_prior", "P_prior"):
+        np.testing.assert_allclose(getattr(ours, name), getattr(ref, name), rtol=1e-12, atol=1e-15, err_msg=name)
+    assert ours.rows == rows
+
+
+def test_gate_rows_equals_the_per_row_innovation_test():
+    tuning = Kamnik2003Tuning()
+    f = TrailerEKF(P, 0.1, tuning, x0=[0.03, 0.01, 0.2, 0.0, 2.0, 0.5])
+    f.predict()
+    x = f.x[:, 0]
+    h = measurement_jacobian(x, P)
+    s = np.einsum("ij,jk,ik->i", h, f.P, h) + np.diag(f.R)
+    z = measurement(x, P) + np.array([1.0, -1.0, 0.5, -0.5, 0.2]) * 3.2 * np.sqrt(s) * np.array(
+        [0.9, 1.1, 1.2, 0.5, 1.01]
+    )
+    accepted, rejected = f.gate_rows(z, range(5), 10.83)
+    want = tuple(i for i in range(5) if (z[i] - measurement(x, P)[i]) ** 2 <= 10.83 * s[i])
+    assert accepted == want and rejected == tuple(i for i in range(5) if i not in want)
+    assert f.gate_rows(z, (), 10.83) == ((), ())
 
 
 @pytest.mark.parametrize("scale", [0.01, 1.0, 30.0])
