@@ -3,7 +3,8 @@
 ``-O2 -ffp-contract=off -fno-fast-math``: no FMA contraction and IEEE semantics, so that the kernels'
 results are bit for bit those of the scalar Python (``testbed/sim/_kernels.c``). ``optional=True``: a
 machine that cannot compile it still installs the package; ``Simulator`` then runs the scalar Python
-(with a warning).
+(with a warning). An editable install builds it once: after a change to ``_kernels.c``, run
+``python3 -m pip install -e .`` again (``tests/sim/test_ckernels.py`` fails on a stale build).
 """
 
 from setuptools import Extension, setup

@@ -7,10 +7,11 @@
  * (the buffer of every array field of a ``SimState`` and its scalar fields by ``SC_*``). The constant
  * arrays come from ``testbed.sim.kernel_arrays.pack_wheels`` / ``pack_snapshot``.
  *
- * Why C: numba costs ~125 MiB per process and 0.6 s of start-up (8.5 s with a cold cache), and its
- * unboxing of PyBullet's nested result tuples cost more than the arithmetic. Here the tuples are read
- * directly (``PyTuple_GET_ITEM``, ``PyFloat_AS_DOUBLE``) and the arrays through the buffer protocol
- * (C-contiguous float64 / int64 / bool, no numpy headers).
+ * Why C: numba cost ~130 MiB per process (peak RSS after import and a first step: 206 MiB with numba,
+ * 77 MiB without) and ~0.7 s of start-up (8 s with a cold cache), and its unboxing of PyBullet's nested
+ * result tuples cost more than the arithmetic (wheel_kernel: ~20 us a call with numba, ~4 us here).
+ * Here the tuples are read directly (``PyTuple_GET_ITEM``, ``PyFloat_AS_DOUBLE``) and the arrays
+ * through the buffer protocol (C-contiguous float64 / int64 / bool, no numpy headers).
  *
  * Bit for bit: the same equations in the same order of floating-point operations as the scalar Python
  * (``testbed.sim.kernel``, ``testbed.sim.state``); libm's tan, atan, atan2, asin, sin, cos, tanh and
@@ -22,7 +23,8 @@
  * ``tests/sim/test_reference_run.py`` a whole run.
  *
  * Built by ``pip install`` (``setup.py``: an optional extension; if it fails to build, ``Simulator``
- * falls back to the scalar Python with a warning). Every argument is checked (types, dtypes,
+ * falls back to the scalar Python with a warning; an editable install does not rebuild it after a change
+ * here: run ``pip install -e .`` again). Every argument is checked (types, dtypes,
  * contiguity, shapes, index ranges) before anything is computed or written: a bad call raises
  * TypeError or ValueError, never crashes.
  */
@@ -918,14 +920,16 @@ static PyMethodDef methods[] = {
 PyDoc_STRVAR(module_doc,
 "The simulator's per-step kernels in C: ``wheel_kernel`` (steps 2-6 of ``Simulator.step`` for every\n"
 "wheel) and ``snapshot_kernel`` (``testbed.sim.state.snapshot``), with the arguments and outputs of the\n"
-"numba functions of ``testbed.sim.jit`` and the constant arrays of ``testbed.sim.kernel_arrays``.\n\n"
-"Why C: no numba in the process (~125 MiB and 0.6-8.5 s of start-up less), and PyBullet's result\n"
-"tuples read directly instead of unboxed. Built by ``pip install`` from ``testbed/sim/_kernels.c``\n"
-"(``setup.py``, ``-O2 -ffp-contract=off -fno-fast-math``: no FMA contraction). The results are bit for\n"
-"bit those of the scalar Python (``testbed.sim.kernel``, ``testbed.sim.state``): the same operations\n"
-"in the same order, libm's functions as CPython's ``math`` calls them, CPython's hypot algorithm and\n"
-"float ``%``; pinned by ``tests/sim/test_ckernels.py`` and ``tests/sim/test_reference_run.py``. Every\n"
-"argument is checked first: a bad call raises TypeError or ValueError.");
+"numba functions of ``testbed.sim.jit`` and the constant arrays of ``testbed.sim.kernel_arrays``.\n"
+"\n"
+"Why C: no numba in the process (~130 MiB and 0.7-8 s of start-up less), and PyBullet's result\n"
+"tuples read directly instead of unboxed (wheel_kernel ~4 us a call instead of ~20 us). Built by\n"
+"``pip install`` from ``testbed/sim/_kernels.c`` (``setup.py``; ``-O2 -ffp-contract=off\n"
+"-fno-fast-math``: no FMA contraction). The results are bit for bit those of the scalar Python\n"
+"(``testbed.sim.kernel``, ``testbed.sim.state``): the same operations in the same order, libm's\n"
+"functions as CPython's ``math`` calls them, CPython's hypot algorithm and float ``%``; pinned by\n"
+"``tests/sim/test_ckernels.py`` and ``tests/sim/test_reference_run.py``. Every argument is checked\n"
+"first: a bad call raises TypeError or ValueError.");
 
 static struct PyModuleDef moddef = {
     PyModuleDef_HEAD_INIT, "testbed.sim._kernels", module_doc, -1, methods, NULL, NULL, NULL, NULL,
