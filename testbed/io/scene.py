@@ -13,10 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
 from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
 from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
-from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
@@ -237,27 +235,32 @@ def _tyre_force_updates(
         fz = np.asarray(_columns(ts, [f"fz_{w}_n"], "RunResult.timeseries")[0], dtype=float)
         p32, q32 = (np.asarray(a, dtype=np.float32).astype(np.float64) for a in (p, q))  # _display_precision
         placed.append((w, p32.tolist(), q32.tolist(), fz.tolist()))
-    green, red = _colour(0.1, 0.75, 0.2, 1.0), _colour(0.9, 0.1, 0.1, 1.0)
+    green, red = (0.1, 0.75, 0.2, 1.0), (0.9, 0.1, 0.1, 1.0)
     for i, t in enumerate(times.tolist()):
         ns = _ns(t, "RunResult.poses")
+        sec, nanos = divmod(ns, 1_000_000_000)
         update = SceneUpdate()
+        # fields set in place (as in _tf_messages): the same message as building the objects, faster
         for w, p, q, fz in placed:
             f = fz[i]
             length = max(f, 0.0) * ARROW_M_PER_N if math.isfinite(f) else 0.0
             head = max(0.25 * length, 0.05)  # a lifted wheel still shows a small red head
-            arrow = ArrowPrimitive(
-                pose=Pose(position=Vector3(x=p[i][0], y=p[i][1], z=p[i][2]), orientation=_quaternion(*q[i])),
-                shaft_length=max(length - head, 0.0),
-                shaft_diameter=0.06,
-                head_length=head,
-                head_diameter=0.16,
-                color=green if f >= LIFTED_WHEEL_N else red,
-            )
-            update.entities.append(
-                SceneEntity(
-                    timestamp=_stamp(ns), frame_id=_wheel_body(w), id=f"fz_{w}", frame_locked=True, arrows=[arrow]
-                )
-            )
+            entity = update.entities.add()
+            entity.timestamp.seconds = sec
+            entity.timestamp.nanos = nanos
+            entity.frame_id = _wheel_body(w)
+            entity.id = f"fz_{w}"
+            entity.frame_locked = True
+            arrow = entity.arrows.add()
+            pos, orn = arrow.pose.position, arrow.pose.orientation
+            pos.x, pos.y, pos.z = p[i]
+            orn.x, orn.y, orn.z, orn.w = q[i]
+            arrow.shaft_length = max(length - head, 0.0)
+            arrow.shaft_diameter = 0.06
+            arrow.head_length = head
+            arrow.head_diameter = 0.16
+            col = arrow.color
+            col.r, col.g, col.b, col.a = green if f >= LIFTED_WHEEL_N else red
         yield ns, update.SerializeToString()
 
 
@@ -295,16 +298,17 @@ def _tf_messages(poses: pd.DataFrame, links: list[str]) -> Iterator[tuple[int, b
     ]
     for i, t in enumerate(poses["time_s"].to_numpy().tolist()):
         ns = _ns(t, "RunResult.poses")
-        stamp = _stamp(ns)
+        sec, nanos = divmod(ns, 1_000_000_000)
         msg = FrameTransforms()
-        for link, c in zip(links, cols):
-            msg.transforms.append(
-                FrameTransform(
-                    timestamp=stamp,
-                    parent_frame_id=WORLD_FRAME,
-                    child_frame_id=link,
-                    translation=Vector3(x=c[0][i], y=c[1][i], z=c[2][i]),
-                    rotation=_quaternion(c[3][i], c[4][i], c[5][i], c[6][i]),
-                )
-            )
+        # fields set in place on the added transforms: the same message as building each FrameTransform,
+        # Vector3 and Quaternion as objects and appending them, in a third of the time (upb)
+        for link, (x, y, z, qx, qy, qz, qw) in zip(links, cols):
+            tf = msg.transforms.add()
+            tf.timestamp.seconds = sec
+            tf.timestamp.nanos = nanos
+            tf.parent_frame_id = WORLD_FRAME
+            tf.child_frame_id = link
+            tr, rot = tf.translation, tf.rotation
+            tr.x, tr.y, tr.z = x[i], y[i], z[i]
+            rot.x, rot.y, rot.z, rot.w = qx[i], qy[i], qz[i], qw[i]
         yield ns, msg.SerializeToString()
