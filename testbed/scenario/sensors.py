@@ -369,7 +369,8 @@ class SensorModel:
             roll += float(self.rng.normal(0.0, self.gyro_sigma_radps))
             yaw += float(self.rng.normal(0.0, self.gyro_sigma_radps))
         if p.v_ref_from_wheels:
-            v_ref = float(np.mean(omega[list(_STEER_IDX)])) * self.rolling_radius_m
+            # the mean of the two steer wheels, as np.mean computes it ((a + b) / 2), without its overhead
+            v_ref = (float(omega[_STEER_IDX[0]]) + float(omega[_STEER_IDX[1]])) / 2.0 * self.rolling_radius_m
         else:
             v_ref = inp.v_cg_tractor_mps
         abs_now = np.concatenate([omega, [v_ref, yaw]])
