@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -88,6 +89,7 @@ MEASUREMENT_FIELDS: tuple[str, ...] = (
     "llt_a",
 )
 """The five measurement rows, in order; the first four are sample fields, the last is the tractor estimate."""
+_IMU_FIELDS = MEASUREMENT_FIELDS[:4]
 
 _NX = 6
 _NZ = 5
@@ -166,6 +168,10 @@ def _rk4(
     a11 = -c_c
     m0a, m1a, m0b, m1b = 1.0 + 0j, 1j, 0j, 0j  # F[0,0] + iF[0,1], F[1,0] + iF[1,1], F[0,4] + iF[0,5], F[1,4] + iF[1,5]
     p45 = 0.0  # F[4,5] = F[2,3]
+    # the RK4 sums of the constant rates Ȧ_x, Ȧ_y and of F[4,5]'s rate 1 (the same expressions as per stage)
+    sum_ax = dax + 2.0 * dax + 2.0 * dax + dax
+    sum_ay = day + 2.0 * day + 2.0 * day + day
+    inc45 = h6 * (1.0 + 2.0 * 1.0 + 2.0 * 1.0 + 1.0)
     cos, sin = math.cos, math.sin
     for _ in range(substeps):
         c, s = cos(phi), sin(phi)
@@ -175,7 +181,7 @@ def _rk4(
         l1_0a, l1_1a = m1a, a10 * m0a + a11 * m1a
         l1_0b, l1_1b = m1b, a10 * m0b + a11 * m1b + a14 * complex(1.0, p45)
 
-        phi2, dphi2, ay2, p452 = phi + hh * k1p, dphi + hh * k1d, ay + hh * day, p45 + hh * 1.0
+        phi2, dphi2, ay2, p452 = phi + hh * k1p, dphi + hh * k1d, ay + hh * day, p45 + hh
         m0a2, m1a2, m0b2, m1b2 = m0a + hh * l1_0a, m1a + hh * l1_1a, m0b + hh * l1_0b, m1b + hh * l1_1b
         c, s = cos(phi2), sin(phi2)
         cay = c_ay * ay2
@@ -192,7 +198,7 @@ def _rk4(
         l3_0a, l3_1a = m1a3, a10 * m0a3 + a11 * m1a3
         l3_0b, l3_1b = m1b3, a10 * m0b3 + a11 * m1b3 + a14 * complex(1.0, p452)
 
-        phi4, dphi4, ay4, p454 = phi + h * k3p, dphi + h * k3d, ay + h * day, p45 + h * 1.0
+        phi4, dphi4, ay4, p454 = phi + h * k3p, dphi + h * k3d, ay + h * day, p45 + h
         m0a4, m1a4, m0b4, m1b4 = m0a + h * l3_0a, m1a + h * l3_1a, m0b + h * l3_0b, m1b + h * l3_1b
         c, s = cos(phi4), sin(phi4)
         cay = c_ay * ay4
@@ -203,29 +209,26 @@ def _rk4(
 
         phi = phi + h6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
         dphi = dphi + h6 * (k1d + 2.0 * k2d + 2.0 * k3d + k4d)
-        ax = ax + h6 * (dax + 2.0 * dax + 2.0 * dax + dax)
-        ay = ay + h6 * (day + 2.0 * day + 2.0 * day + day)
+        ax = ax + h6 * sum_ax
+        ay = ay + h6 * sum_ay
         m0a = m0a + h6 * (l1_0a + 2.0 * l2_0a + 2.0 * l3_0a + l4_0a)
         m1a = m1a + h6 * (l1_1a + 2.0 * l2_1a + 2.0 * l3_1a + l4_1a)
         m0b = m0b + h6 * (l1_0b + 2.0 * l2_0b + 2.0 * l3_0b + l4_0b)
         m1b = m1b + h6 * (l1_1b + 2.0 * l2_1b + 2.0 * l3_1b + l4_1b)
-        p45 = p45 + h6 * (1.0 + 2.0 * 1.0 + 2.0 * 1.0 + 1.0)
+        p45 = p45 + inc45
     return (phi, dphi, ax, dax, ay, day), (m0a, m1a, m0b, m1b, p45)
+
+
+_EYE6 = np.eye(_NX)
+_F_FLAT = (0, 1, 4, 5, 6, 7, 10, 11, 15, 29)  # F[0,0], F[0,1], F[0,4], F[0,5], F[1,0], ..., F[2,3], F[4,5]
 
 
 def _f_matrix(fe: tuple[complex, complex, complex, complex, float]) -> np.ndarray:
     """F (6, 6) from ``_rk4``'s entries."""
     m0a, m1a, m0b, m1b, p45 = fe
-    return np.array(
-        [
-            [m0a.real, m0a.imag, 0.0, 0.0, m0b.real, m0b.imag],
-            [m1a.real, m1a.imag, 0.0, 0.0, m1b.real, m1b.imag],
-            [0.0, 0.0, 1.0, p45, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0, 1.0, p45],
-            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-        ]
-    )
+    f = _EYE6.copy()
+    f.put(_F_FLAT, (m0a.real, m0a.imag, m0b.real, m0b.imag, m1a.real, m1a.imag, m1b.real, m1b.imag, p45, p45))
+    return f
 
 
 def discrete_process(x, p: NominalParams, dt_s: float, substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -297,11 +300,11 @@ def _process_noise_series(
     ``None`` if it has not converged in ``_SERIES_MAX_TERMS`` terms (a long step, a stiff A): the caller then
     uses ``discrete_process_noise``.
     """
+    # the first terms on the full block; T[2:, 2:] (A_y, Ȧ_y) is nilpotent: zero from k = 3 on
     t00 = t01 = t02 = t03 = t12 = t13 = t22 = t23 = 0.0
     t11, t33 = dt_s * q_roll, dt_s * q_ay
     s00, s01, s02, s03, s11, s12, s13, s22, s23 = t00, t01, t02, t03, t11, t12, t13, t22, t23
-    tol = _SERIES_TOL
-    for k in range(1, _SERIES_MAX_TERMS):
+    for k in (1, 2):
         f = dt_s / (k + 1)
         # L(T) on the upper triangle (indices 0..3 = φ, φ̇, A_y, Ȧ_y), times Δt/(k+1); L(T)[3,3] = 0
         t00, t01, t02, t03, t11, t12, t13, t22, t23, t33 = (
@@ -325,8 +328,45 @@ def _process_noise_series(
         s13 += t13
         s22 += t22
         s23 += t23
+    # k = 3: the last term to read T[2,2] (nonzero at k = 2 only; T[2,3] at k = 1 only)
+    f = dt_s / 4.0
+    t00, t01, t02, t03, t11, t12, t13 = (
+        f * (2.0 * t01),
+        f * (t11 + a10 * t00 + a11 * t01 + a14 * t02),
+        f * (t12 + t03),
+        f * t13,
+        f * (2.0 * (a10 * t01 + a11 * t11 + a14 * t12)),
+        f * (a10 * t02 + a11 * t12 + a14 * t22 + t13),
+        f * (a10 * t03 + a11 * t13 + a14 * t23),
+    )
+    s00 += t00
+    s01 += t01
+    s02 += t02
+    s03 += t03
+    s11 += t11
+    s12 += t12
+    s13 += t13
+    tol = _SERIES_TOL
+    for k in range(4, _SERIES_MAX_TERMS):
+        f = dt_s / (k + 1)
+        t00, t01, t02, t03, t11, t12, t13 = (
+            f * (2.0 * t01),
+            f * (t11 + a10 * t00 + a11 * t01 + a14 * t02),
+            f * (t12 + t03),
+            f * t13,
+            f * (2.0 * (a10 * t01 + a11 * t11 + a14 * t12)),
+            f * (a10 * t02 + a11 * t12 + t13),
+            f * (a10 * t03 + a11 * t13),
+        )
+        s00 += t00
+        s01 += t01
+        s02 += t02
+        s03 += t03
+        s11 += t11
+        s12 += t12
+        s13 += t13
         if (
-            k >= 3
+            k & 1
             and abs(t00) <= tol * abs(s00)
             and abs(t01) <= tol * abs(s01)
             and abs(t02) <= tol * abs(s02)
@@ -334,7 +374,7 @@ def _process_noise_series(
             and abs(t11) <= tol * abs(s11)
             and abs(t12) <= tol * abs(s12)
             and abs(t13) <= tol * abs(s13)
-        ):  # t22, t23 (and t33) vanish after the third term
+        ):  # tested every other term
             break
     else:
         return None
@@ -342,15 +382,15 @@ def _process_noise_series(
     dt2 = dt_s * dt_s
     x22, x23, x33 = q_ax * (dt2 * dt_s) / 3.0, q_ax * dt2 / 2.0, q_ax * dt_s
     return np.array(
-        [
-            [s00, s01, 0.0, 0.0, s02, s03],
-            [s01, s11, 0.0, 0.0, s12, s13],
-            [0.0, 0.0, x22, x23, 0.0, 0.0],
-            [0.0, 0.0, x23, x33, 0.0, 0.0],
-            [s02, s12, 0.0, 0.0, s22, s23],
-            [s03, s13, 0.0, 0.0, s23, s33],
-        ]
-    )
+        (
+            *(s00, s01, 0.0, 0.0, s02, s03),
+            *(s01, s11, 0.0, 0.0, s12, s13),
+            *(0.0, 0.0, x22, x23, 0.0, 0.0),
+            *(0.0, 0.0, x23, x33, 0.0, 0.0),
+            *(s02, s12, 0.0, 0.0, s22, s23),
+            *(s03, s13, 0.0, 0.0, s23, s33),
+        )
+    ).reshape(_NX, _NX)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -656,6 +696,18 @@ def llt_a_variance(
 # --------------------------------------------------------------------------------------------------
 # The trailer EKF (filterpy 2.0)
 # --------------------------------------------------------------------------------------------------
+class _Innovation(NamedTuple):
+    """The linearised measurement of the rows ``rows`` at one state (``TrailerEKF._innovation``)."""
+
+    rows: tuple[int, ...]
+    hx: list[float]  # h(x̂), all five rows
+    h_rows: list[list[float]]  # the five rows of H
+    h: np.ndarray  # H of ``rows``
+    r: np.ndarray  # R of ``rows``
+    pht: np.ndarray  # P Hᵀ
+    s: np.ndarray  # H P Hᵀ + R
+
+
 class TrailerEKF(ExtendedKalmanFilter):
     """Eq. 24-32 on filterpy's ``ExtendedKalmanFilter``: x is a (6, 1) column, P (6, 6).
 
@@ -759,41 +811,48 @@ class TrailerEKF(ExtendedKalmanFilter):
         ma, g_la, ha, la = self._front_a
         return m * (g_l - h * ax) / lb + ma * (g_la + ha * ax) / la
 
-    def _linearise(self) -> tuple[list[float], np.ndarray]:
-        """h(x̂) (as ``measurement``) and H (as ``measurement_jacobian``) at the current state."""
+    def _linearise(self) -> tuple[list[float], list[list[float]]]:
+        """h(x̂) (as ``measurement``) and the rows of H (as ``measurement_jacobian``) at the current state."""
         phi, dphi, ax, _dax, ay, _day = self.x[:, 0].tolist()
         c, s, g = math.cos(phi), math.sin(phi), self._g
         f = self._front_load(ax)
         llt_a = self._two_kf * phi / (self._track * f) + self._two_zr * ay / self._g_track
         hx = [dphi, ax, ay * c + g * s, -ay * s + g * c, llt_a]
         k2t = self._k2t_f
-        h = np.array(
-            [
-                [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-                [-ay * s + g * c, 0.0, 0.0, 0.0, c, 0.0],
-                [-ay * c - g * s, 0.0, 0.0, 0.0, -s, 0.0],
-                [k2t / f, 0.0, -k2t * phi * self._dfront_dax / f**2, 0.0, self._dllt_day, 0.0],
-            ]
-        )
+        h = [
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            [-ay * s + g * c, 0.0, 0.0, 0.0, c, 0.0],
+            [-ay * c - g * s, 0.0, 0.0, 0.0, -s, 0.0],
+            [k2t / f, 0.0, -k2t * phi * self._dfront_dax / f**2, 0.0, self._dllt_day, 0.0],
+        ]
         return hx, h
+
+    def _innovation(self, hx: list[float], h_rows: list[list[float]], rows: tuple[int, ...]) -> _Innovation:
+        """H, R, P Hᵀ and S = H P Hᵀ + R of the rows ``rows`` (filterpy's ``update``, the same ``dot`` calls)."""
+        if len(rows) == _NZ:
+            h, r = np.array(h_rows), self.R
+        else:
+            h, r = np.array([h_rows[i] for i in rows]), self.R.take(rows, 0).take(rows, 1)
+        pht = np.dot(self.P, h.T)
+        return _Innovation(rows, hx, h_rows, h, r, pht, np.dot(h, pht) + r)
 
     def _gate(
         self, z: list[float], rows: list[int], threshold: float
-    ) -> tuple[tuple[int, ...], tuple[int, ...], tuple[list[float], np.ndarray]]:
-        """``gate_rows`` on a list z, also returning (h(x̂), H) for ``_update``."""
-        lin = self._linearise()
+    ) -> tuple[tuple[int, ...], tuple[int, ...], _Innovation | None]:
+        """``gate_rows`` on a list z, also returning the linearisation for ``_update`` (reused there when it
+        fuses the same rows; ``None`` if ``rows`` is empty)."""
+        hx, h_rows = self._linearise()
         if not rows:
-            return (), (), lin
-        hx, h = lin
-        pht = np.dot(self.P, h.T)
-        s_diag = (np.dot(h, pht) + self.R).diagonal().tolist()
+            return (), (), None
+        inn = self._innovation(hx, h_rows, tuple(rows))
+        s_diag = inn.s.diagonal().tolist()
         accepted: list[int] = []
         rejected: list[int] = []
-        for i in rows:
+        for k, i in enumerate(rows):
             y = z[i] - hx[i]
-            (accepted if y * y <= threshold * s_diag[i] else rejected).append(i)
-        return tuple(accepted), tuple(rejected), lin
+            (accepted if y * y <= threshold * s_diag[k] else rejected).append(i)
+        return tuple(accepted), tuple(rejected), inn
 
     def gate_rows(self, z: np.ndarray, rows, threshold: float) -> tuple[tuple[int, ...], tuple[int, ...]]:
         """Innovation gate: split ``rows`` into (accepted, rejected) by y_i² / S_ii ≤ ``threshold``, with
@@ -804,34 +863,42 @@ class TrailerEKF(ExtendedKalmanFilter):
 
     def healthy(self) -> bool:
         """State and covariance finite, the covariance's diagonal non-negative."""
+        # a finite float sum means every term is finite; an infinite one can also be an overflow of finite
+        # terms, so then the elementwise test decides
+        pl = self.P.tolist()
+        if math.isfinite(sum(self.x[:, 0].tolist())) and math.isfinite(sum(map(sum, pl))):
+            return (
+                pl[0][0] >= 0 and pl[1][1] >= 0 and pl[2][2] >= 0 and pl[3][3] >= 0 and pl[4][4] >= 0 and pl[5][5] >= 0
+            )
         return bool(np.isfinite(self.x).all() and np.isfinite(self.P).all() and (np.diag(self.P) >= 0).all())
 
     def update_rows(self, z: np.ndarray, rows) -> None:
         """Measurement update with the rows ``rows`` of z (5,); no update if ``rows`` is empty."""
         zv = _vec(z, _NZ, "z").tolist()
-        self._update(zv, [int(i) for i in rows], self._linearise())
+        self._update(zv, [int(i) for i in rows], None)
 
-    def _update(self, z: list[float], rows: list[int], lin: tuple[list[float], np.ndarray]) -> None:
-        """filterpy's ``update`` for the rows ``rows`` of z, with h(x̂) and H = ``lin`` (``_linearise``)."""
-        self.rows = tuple(rows)
-        m = len(rows)
+    def _update(self, z: list[float], rows: list[int], inn: _Innovation | None) -> None:
+        """filterpy's ``update`` for the rows ``rows`` of z; ``inn`` from ``_gate`` at the current state, or
+        ``None``."""
+        self.rows = rows_t = tuple(rows)
+        m = len(rows_t)
         if m == 0:
             ExtendedKalmanFilter.update(self, None, None, None)
             return
-        hx, h_full = lin
-        if m == _NZ:
-            h, r = h_full, self.R
-        else:
-            h, r = h_full[rows], self.R[rows][:, rows]
-        pht = np.dot(self.P, h.T)
-        self.S = np.dot(h, pht) + r
+        if inn is None:
+            inn = self._innovation(*self._linearise(), rows_t)
+        elif inn.rows != rows_t:
+            inn = self._innovation(inn.hx, inn.h_rows, rows_t)
+        hx, h, r, pht = inn.hx, inn.h, inn.r, inn.pht
+        self.S = inn.s
         _lu, _piv, si, info = _dgesv(self.S, _EYES[m])
         if info != 0:
             raise np.linalg.LinAlgError(f"singular innovation covariance S (LAPACK dgesv info {info})")
         self.SI = si
         self.K = pht.dot(si)
-        z_col = np.array([z[i] for i in rows]).reshape(m, 1)
-        self.y = np.array([z[i] - hx[i] for i in rows]).reshape(m, 1)
+        z_rows = [z[i] for i in rows]
+        z_col = np.array(z_rows).reshape(m, 1)
+        self.y = z_col - np.array([hx[i] for i in rows]).reshape(m, 1)
         self.x = self.x + np.dot(self.K, self.y)
         i_kh = self._I - np.dot(self.K, h)
         self.P = np.dot(i_kh, self.P).dot(i_kh.T) + np.dot(self.K, r).dot(self.K.T)
@@ -852,18 +919,34 @@ class TrailerEKF(ExtendedKalmanFilter):
 
     def llt_b(self) -> tuple[float, float]:
         """LLT_B at the current estimate (eq. 22) and its variance J P Jᵀ."""
-        phi, _dphi, ax, _dax, ay, _day = self.x[:, 0].tolist()
+        return self._llt_b(self.x[:, 0].tolist(), self.P.tolist())
+
+    def _llt_b(self, xl: list[float], pl: list[list[float]]) -> tuple[float, float]:
+        phi, _dphi, ax, _dax, ay, _day = xl
         m, g_l, hcg, lb = self._rear
         f = m * (g_l + hcg * ax) / lb
         value = self._two_kr * phi / (self._track * f) + self._two_zr * ay / self._g_track
         k2t = self._k2t_r
         j0, j2, j4 = k2t / f, -k2t * phi * self._drear_dax / f**2, self._dllt_day
-        pl = self.P.tolist()
         p0, p2, p4 = pl[0], pl[2], pl[4]
         v0 = j0 * p0[0] + j2 * p2[0] + j4 * p4[0]
         v2 = j0 * p0[2] + j2 * p2[2] + j4 * p4[2]
         v4 = j0 * p0[4] + j2 * p2[4] + j4 * p4[4]
         return value, v0 * j0 + v2 * j2 + v4 * j4
+
+    def _healthy_llt_b(self) -> tuple[float, float] | None:
+        """``llt_b()`` if ``healthy()``, else ``None`` (one conversion of x and P for both)."""
+        xl = self.x[:, 0].tolist()
+        pl = self.P.tolist()
+        # a finite float sum means every term is finite; an infinite one can also be an overflow of finite
+        # terms, so then the elementwise test decides
+        if not (math.isfinite(sum(xl)) and math.isfinite(sum(map(sum, pl)))) and not self.healthy():
+            return None
+        if not (
+            pl[0][0] >= 0 and pl[1][1] >= 0 and pl[2][2] >= 0 and pl[3][3] >= 0 and pl[4][4] >= 0 and pl[5][5] >= 0
+        ):
+            return None
+        return self._llt_b(xl, pl)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -945,7 +1028,7 @@ class Kamnik2003(Estimator):
         t = read_field(sample, "time_s", self.name)
         elapsed = check_time(self._t_prev, t, self.name)
         clean, _rejected = self.gate.check(sample)
-        imu = [clean[f] for f in MEASUREMENT_FIELDS[:4]]
+        imu = [clean[f] for f in _IMU_FIELDS]
         tractor = tractor_slip(clean, self.params, self.validity, who=self.name)
         self.last_tractor = tractor
         d_now = axle_disagreement(tractor)
@@ -989,9 +1072,10 @@ class Kamnik2003(Estimator):
             rows = sorted(accepted)
             ekf._update(z, rows, lin)
             accepted_a = 4 in rows
-            ok = ekf.healthy()
-            if ok:
-                llt_b, var_b = ekf.llt_b()
+            out = ekf._healthy_llt_b()  # healthy(), then llt_b()
+            ok = out is not None
+            if out is not None:
+                llt_b, var_b = out
                 ok = math.isfinite(llt_b) and math.isfinite(var_b)
         except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ValueError, ZeroDivisionError):
             ok = False

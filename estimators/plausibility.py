@@ -156,7 +156,8 @@ class SampleGate:
     ``time_s`` and each field to a float, ``nan`` where the input was ``nan`` or rejected; ``rejected`` names
     the rejected fields in ``fields`` order. ``counts[field]`` accumulates the rejections. The jump test
     compares with the last accepted value of the field; ``time_s`` itself is not checked here (the estimator
-    calls ``check_time`` first).
+    calls ``check_time`` first). ``limits`` and ``fields`` are read at construction (build a new gate to
+    change them).
     """
 
     def __init__(
@@ -177,6 +178,12 @@ class SampleGate:
         unknown = [f for f in self.fields if f not in self.limits]
         if unknown:
             raise ValueError(f"{who}: no plausibility limit for field {unknown[0]!r}")
+        # the limits, looked up once; ``inline`` when FieldLimit's own tests apply (not a subclass's)
+        self._table = tuple(
+            (f, lim, type(lim) is FieldLimit, lim.low, lim.high, lim.margin, lim.max_rate)
+            for f in self.fields
+            for lim in (self.limits[f],)
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -184,24 +191,38 @@ class SampleGate:
         self._last: dict[str, tuple[float, float]] = {}  # field -> (time, value) last accepted
 
     def check(self, sample: Mapping[str, float]) -> tuple[dict[str, float], tuple[str, ...]]:
-        t = read_field(sample, "time_s", self.who)
+        who = self.who
+        t = read_field(sample, "time_s", who)
+        t_ok = math.isfinite(t)
         clean: dict[str, float] = {"time_s": t}
         rejected: list[str] = []
-        for f in self.fields:
-            x = read_field(sample, f, self.who)
-            if math.isnan(x):
-                clean[f] = math.nan
+        last = self._last
+        nan = math.nan
+        for f, lim, inline, low, high, margin, max_rate in self._table:
+            try:
+                x = sample[f]
+            except (KeyError, TypeError, IndexError):
+                x = read_field(sample, f, who)  # raises the error naming the field
+            if type(x) is not float:  # a numpy scalar, an int, a bool or a string: read_field decides
+                x = read_field(sample, f, who)
+            if x != x:  # nan: a dropout, passed through
+                clean[f] = nan
                 continue
-            lim = self.limits[f]
-            ok = lim.in_range(x)
-            if ok and f in self._last and math.isfinite(t):
-                t_last, x_last = self._last[f]
-                ok = lim.jump_ok(x, x_last, t - t_last)
+            if inline:  # FieldLimit.in_range and .jump_ok, inlined
+                ok = low <= x <= high
+                if ok and t_ok and f in last:
+                    t_last, x_last = last[f]
+                    ok = abs(x - x_last) <= margin + max_rate * max(t - t_last, 0.0)
+            else:
+                ok = lim.in_range(x)
+                if ok and t_ok and f in last:
+                    t_last, x_last = last[f]
+                    ok = lim.jump_ok(x, x_last, t - t_last)
             if ok:
                 clean[f] = x
-                self._last[f] = (t, x)
+                last[f] = (t, x)
             else:
-                clean[f] = math.nan
+                clean[f] = nan
                 rejected.append(f)
                 self.counts[f] += 1
         return clean, tuple(rejected)
