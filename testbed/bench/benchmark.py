@@ -25,12 +25,15 @@ same moment. What is measured, and how:
 - **Replay** (``replay_rate``): the 1-worker campaign's logs, and the paper-length log, with their own
   estimators.
 - **Campaign file** (``campaign_file_rtf``, with ``--campaign FILE``): that campaign RUN with 2 local
-  workers, report included: ``campaign_rtf`` = simulated seconds of all its runs / wall, measured.
-- **Kernel start-up** (``kernel_startup``): what a worker adds for the compiled kernels
-  (``testbed.sim.jit``: numba's import and the cache load, or the compilation with a cold cache), in
-  fresh processes.
-- **Paper campaign** (``extrapolate_paper``): 88 runs of 15 s are NOT run; their wall time with 2
-  workers and the replay time are extrapolated from the measured per-run costs (see the function).
+  workers, report included: ``campaign_rtf`` = simulated seconds of all its runs / wall, measured; then
+  its logs replayed on 2 workers, measured.
+- **Dask** (``testbed.bench.dask_scaling``, with ``--dask FILE``): that campaign RUN on a Dask
+  ``LocalCluster`` of 1 and of 2 workers: speed-up, efficiency, per-run overhead, projection.
+- **Kernel start-up** (``kernel_startup``): what a worker adds for the compiled kernels (the C
+  extension's import and the first step over the second), in fresh processes.
+- **Paper campaign** (``extrapolate_paper``): without ``--campaign campaigns/paper.toml`` its runs are
+  NOT run; their wall time with 2 workers and the replay time are extrapolated from the measured
+  per-run costs (see the function).
 
 ``profile_simulate`` is a cProfile of one ``simulate()`` run, reported per physics step; and
 ``pybullet_call_costs`` times each PyBullet call of the loop in isolation on the settled vehicle.

@@ -354,7 +354,7 @@ def snapshot_figures(calls: dict[str, float]) -> list[Figure]:
 
 def startup_figures(su: dict[str, Any]) -> list[Figure]:
     """The compiled kernels' added start-up per worker (``kernel_startup``)."""
-    w, c = su["warm"], su["cold"]
+    w = su["warm"]
     return [
         Figure(
             "kernel_startup_s",
@@ -363,14 +363,8 @@ def startup_figures(su: dict[str, Any]) -> list[Figure]:
             "s",
             TARGET_STARTUP_S,
             "max",
-            note=f"cache warm: numba import {w['jit_import_s']:.2f} s + cache load {w['first_call_s']:.2f} s",
-        ),
-        Figure(
-            "kernel_startup_cold_s",
-            "  the same, cache cold (compilation, once)",
-            c["added_s"],
-            "s",
-            note="first run on a machine or after the kernels changed",
+            note=f"C extension import {w['kernel_import_s'] * 1e3:.1f} ms + first step and snapshot "
+            f"{max(w['first_call_s'], 0.0) * 1e3:.1f} ms; no cache (compiled at install)",
         ),
     ]
 

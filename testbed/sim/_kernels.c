@@ -1,7 +1,7 @@
 /* testbed.sim._kernels: the simulator's per-step kernels (``wheel_kernel``, ``snapshot_kernel``) in C.
  *
- * What: the same two functions as ``testbed/sim/jit.py`` (numba), with the same arguments and the same
- * outputs: ``wheel_kernel`` does steps 2-6 of ``Simulator.step`` for every wheel (the tyre springs or
+ * What: two functions (they replaced a numba build of the same maths, with the same arguments and
+ * outputs): ``wheel_kernel`` does steps 2-6 of ``Simulator.step`` for every wheel (the tyre springs or
  * Bullet's centre of pressure, the carrier slips, the combined-slip forces, the spin torques and their
  * housing reactions, the axles' roll springs); ``snapshot_kernel`` is ``testbed.sim.state.snapshot``
  * (the buffer of every array field of a ``SimState`` and its scalar fields by ``SC_*``). The constant
@@ -72,7 +72,7 @@ static inline void dl_mul(double x, double y, double *hi, double *lo)
     *lo = p - z + q + xl * yl;
 }
 
-/* math.hypot of CPython 3.11 for two arguments (its vector_norm), as jit.py's py_hypot */
+/* math.hypot of CPython 3.11 for two arguments (its vector_norm) */
 static double py_hypot(double x, double y)
 {
     double ax = x < 0.0 ? -x : x;
@@ -354,8 +354,8 @@ static void release_all(Py_buffer *b, int n)
 PyDoc_STRVAR(wheel_kernel_doc,
 "wheel_kernel(ls, js, spring, tyre_on, fz_b, mx, my, dt, q_drive, spin_smooth, tan_alpha_max, sph, n_sph,\n"
 "             r_e_a, f_r_a, kc, driven, row_a, roll_k, roll_c, out, torques, react) -> float\n\n"
-"Steps 2-6 of Simulator.step for every wheel, as testbed.sim.jit.wheel_kernel (the same arguments and\n"
-"outputs): ``ls`` getLinkStates of the n wheels then the trailer (velocities on), ``js`` getJointStates\n"
+"Steps 2-6 of Simulator.step for every wheel, the maths of testbed.sim.kernel in one call (scalar reference:\n"
+"Simulator._wheel_forces): ``ls`` getLinkStates of the n wheels then the trailer (velocities on), ``js`` getJointStates\n"
 "of the n spin, na roll and the fifth-wheel roll joints; ``fz_b``, ``mx``, ``my`` (n,) Bullet's contact\n"
 "sums; ``sph`` (n, m, 4), ``n_sph`` (n,) int64, ``r_e_a``, ``f_r_a`` (n,), ``kc`` (n, 16), ``driven`` (n,)\n"
 "bool, ``row_a`` (n,) int64 in [0, 3), ``roll_k``, ``roll_c`` (na,) (kernel_arrays.pack_wheels). Writes\n"
@@ -429,7 +429,7 @@ static PyObject *wheel_kernel(PyObject *mod, PyObject *const *args, Py_ssize_t n
         if (read_link(seq_get(ls, i), &L[i], 1, "ls", i) < 0) goto done;
     if (read_joints(js, njs, jpos, jvel, "js") < 0) goto done;
 
-    /* the computation (jit.wheel_kernel, line by line) */
+    /* the computation (Simulator._wheel_forces and testbed.sim.kernel, line by line) */
     const Link *tl = &L[n];
     double chk = 0.0;
     for (int k = 0; k < 3; k++) chk += tl->p[k];
@@ -676,7 +676,7 @@ PyDoc_STRVAR(snapshot_kernel_doc,
 "snapshot_kernel(pb, qb, vb, wb, tl, prev, has_prev, js, ws, fz, fx, fy, n_buf, dt, kingpin_load_n, points,\n"
 "                tractor_weight_n, outer_off, tip_slots, tip_n, llt_slots, n_axles, steer_l_row,\n"
 "                steer_r_row) -> (buf, sc)\n\n"
-"testbed.sim.state.snapshot, as testbed.sim.jit.snapshot_kernel (the same arguments and outputs): the\n"
+"testbed.sim.state.snapshot in one call: the\n"
 "buffer of every array field of a SimState in state.state_slices order (n_buf = 4 nw + 56 + 2 n_axles)\n"
 "and the scalar fields by SC_* (both new float64 arrays). ``tl``/``prev`` the trailer's link state now\n"
 "and before the last step (``prev`` read only if ``has_prev``), ``js`` the joint states of\n"
@@ -769,7 +769,7 @@ static PyObject *snapshot_kernel(PyObject *mod, PyObject *const *args, Py_ssize_
         goto done;
     double *buf = B[S_BUF].buf, *sc = B[S_SC].buf;
 
-    /* the computation (jit.snapshot_kernel, line by line) */
+    /* the computation (testbed.sim.state.snapshot, line by line) */
     double R_tr[9], R_tl[9], r_cg[3], v_cg[3], r_fa[3], r_imu[3], p_imu[3], v_imu[3], a_tl[3], a_imu[3];
     rows3(qb, R_tr);
     rows3(tl.q, R_tl);
@@ -919,10 +919,10 @@ static PyMethodDef methods[] = {
 
 PyDoc_STRVAR(module_doc,
 "The simulator's per-step kernels in C: ``wheel_kernel`` (steps 2-6 of ``Simulator.step`` for every\n"
-"wheel) and ``snapshot_kernel`` (``testbed.sim.state.snapshot``), with the arguments and outputs of the\n"
-"numba functions of ``testbed.sim.jit`` and the constant arrays of ``testbed.sim.kernel_arrays``.\n"
+"wheel) and ``snapshot_kernel`` (``testbed.sim.state.snapshot``), on the constant arrays of\n"
+"``testbed.sim.kernel_arrays``.\n"
 "\n"
-"Why C: no numba in the process (~130 MiB and 0.7-8 s of start-up less), and PyBullet's result\n"
+"Why C: measured against the numba build it replaced, ~130 MiB and 0.7-8 s of start-up less, and PyBullet's result\n"
 "tuples read directly instead of unboxed (wheel_kernel ~4 us a call instead of ~20 us). Built by\n"
 "``pip install`` from ``testbed/sim/_kernels.c`` (``setup.py``; ``-O2 -ffp-contract=off\n"
 "-fno-fast-math``: no FMA contraction). The results are bit for bit those of the scalar Python\n"

@@ -1,10 +1,8 @@
-"""The compiled kernels' constant arrays and output layout, without numba.
+"""The compiled kernels' constant arrays and output layout.
 
 ``pack_wheels`` and ``pack_snapshot`` build the per-wheel and per-vehicle constant arrays of
-``wheel_kernel`` and ``snapshot_kernel`` (the C extension ``testbed.sim._kernels``, the default, and the
-numba versions in ``testbed.sim.jit``); ``OUT_*`` are the rows of ``wheel_kernel``'s output, ``SC_*`` the
-entries of ``snapshot_kernel``'s scalar result. Kept apart from ``testbed.sim.jit`` so that a
-``Simulator`` on the C kernels never imports numba (``jit`` re-exports these names).
+``wheel_kernel`` and ``snapshot_kernel`` (the C extension ``testbed.sim._kernels``); ``OUT_*`` are the rows
+of ``wheel_kernel``'s output, ``SC_*`` the entries of ``snapshot_kernel``'s scalar result.
 """
 
 from __future__ import annotations

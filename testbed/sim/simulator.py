@@ -55,8 +55,8 @@ Modules of ``testbed.sim``: ``client`` (the quiet pybullet import, PyBullet's re
 engine parameters, loading and configuring the body), ``model`` (``SimModel``: the index of the loaded
 vehicle, one ``WheelSpec`` per wheel), ``kernel`` (the per-wheel scalar maths, the reference), ``_kernels``
 (the same and the snapshot in C over all wheels, the hot path; built by ``pip install`` from
-``_kernels.c``), ``kernel_arrays`` (its constant arrays and output layout), ``jit`` (the previous numba
-build of the same kernels, no longer used here), ``state`` (``SimState`` and the snapshot maths),
+``_kernels.c``), ``kernel_arrays`` (its constant arrays and output layout), ``state`` (``SimState`` and
+the snapshot maths),
 ``options`` (the contact models, the argument checks) and this one (the orchestration), from which the
 names in ``__all__`` stay importable.
 

@@ -420,7 +420,7 @@ def _state_buffer(
     )
 
 
-_TIP_SIDES = ("", "left", "right")  # = testbed.sim.jit.TIP_SIDES (the compiled snapshot's side codes)
+_TIP_SIDES = ("", "left", "right")  # = testbed.sim.kernel_arrays.TIP_SIDES (the compiled snapshot's side codes)
 
 
 def state_from_buffer(
@@ -433,9 +433,9 @@ def state_from_buffer(
     drive_cmd_nm: float,
     kingpin_load_n: float,
 ) -> SimState:
-    """The ``SimState`` of ``testbed.sim.jit.snapshot_kernel``'s results: ``buf`` (every array field, in
+    """The ``SimState`` of ``testbed.sim._kernels.snapshot_kernel``'s results: ``buf`` (every array field, in
     ``state_slices`` order: ``views`` lists (name, start, stop)) and ``sc`` (the scalar fields by
-    ``jit.SC_*``, as a list). The same fields as ``snapshot``'s (``tests/sim/test_jit.py`` pins them)."""
+    ``kernel_arrays.SC_*``, as a list). The same fields as ``snapshot``'s (``tests/sim/test_ckernels.py`` pins them)."""
     buf.setflags(write=False)
     v: dict[str, Any] = {name: buf[i:j] for name, i, j in views}
     v["R_W_trailer"] = v["R_W_trailer"].reshape(3, 3)

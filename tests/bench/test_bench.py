@@ -43,7 +43,6 @@ FIGURE_KEYS = (
     "paper_replay_s",
     "worker_peak_rss_mb",
     "kernel_startup_s",
-    "kernel_startup_cold_s",
     "state_us",
 )
 

@@ -10,9 +10,7 @@
 Each trial asserts the outcome (exit status, the one line said), that no process of the campaign is left
 running, that no temporary file is left, that every file already complete is unchanged (sha256), and that
 a resume completes the campaign. The worker processes are found by an environment variable of their own
-(``LLT_FAULT_TRIAL``), which spawned workers inherit. The trials of a file-size limit and of a time limit
-run the simulator's scalar Python kernels (``LLT_TESTBED_JIT=0``), so that they do not depend on the state
-of numba's disk cache (a compile on a cold cache inside a 6 s limit, a cache file past the size limit).
+(``LLT_FAULT_TRIAL``), which spawned workers inherit.
 """
 
 from __future__ import annotations
@@ -104,9 +102,7 @@ def _toml(tmp: Path, speeds: list[int] | None = None, extra: str = "") -> Path:
 class Campaign:
     """One ``llt-testbed campaign`` subprocess, its output files and the processes carrying its mark."""
 
-    def __init__(
-        self, toml: Path, out: Path, plugin_dir: Path, *args: str, limit_fsize: int | None = None, jit: bool = True
-    ):
+    def __init__(self, toml: Path, out: Path, plugin_dir: Path, *args: str, limit_fsize: int | None = None):
         self.mark = uuid.uuid4().hex
         self.out = out
         self.stdout, self.stderr = (
@@ -118,8 +114,6 @@ class Campaign:
             MARK: self.mark,
             "PYTHONPATH": os.pathsep.join([str(ROOT), str(plugin_dir), os.environ.get("PYTHONPATH", "")]),
         }
-        if not jit:  # the scalar Python kernels, bit for bit those numba compiles, without numba's disk cache
-            env["LLT_TESTBED_JIT"] = "0"
         cmd = [sys.executable, "-m", "testbed.cli", "campaign", str(toml), "--out", str(out), "--no-report", *args]
 
         def limit() -> None:
@@ -355,7 +349,7 @@ def test_a_file_size_limit_stops_the_campaign_in_one_line_keeping_its_runs(tmp_p
             p.unlink()
     kept = ["dlc-full-060", "dlc-full-070"]
     # 30 kB: a run's JSON (~14 kB) fits, its log (~60 kB) does not: writing it fails with EFBIG
-    c = Campaign(toml, out, plugin_dir, "--workers", "1", limit_fsize=30_000, jit=False)
+    c = Campaign(toml, out, plugin_dir, "--workers", "1", limit_fsize=30_000)
     assert c.wait() == 1  # a run failed (the exit codes: 1 a run failed, 2 bad usage or input)
     assert len(c.err_lines) == 1, c.stderr.read_text()
     (line,) = c.err_lines
@@ -383,7 +377,7 @@ def test_runs_that_hang_time_out_and_the_campaign_goes_on(tmp_path, plugin_dir):
     toml.write_text(toml.read_text().replace('["full", "half"]', '["full"]'))
     out = tmp_path / "out"
     t0 = time.monotonic()
-    c = Campaign(toml, out, plugin_dir, "--workers", "2", jit=False)
+    c = Campaign(toml, out, plugin_dir, "--workers", "2")
     assert c.wait(timeout=120) == 1, c.stderr.read_text()
     assert time.monotonic() - t0 < 60.0  # not 3,600 s
     assert _counts(c.out_text) == (3, 0, 3, 2), c.stderr.read_text()

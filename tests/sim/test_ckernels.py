@@ -208,19 +208,6 @@ def test_the_c_wheel_kernel_is_the_scalar_reference_wheel_by_wheel(run, tyre_on)
     assert loaded >= 5 * sim._n_wheels  # the states carry load (not only the airborne branch)
 
 
-def test_the_c_kernels_are_the_numba_kernels_bit_for_bit(run):
-    """The C and the numba wheel kernels and snapshots give the same bits on the same states (numba is
-    the previous backend: the two are interchangeable)."""
-    jit = pytest.importorskip("testbed.sim.jit")
-    sim, states, spring = run
-    for js, ls, fz_b, mx, my in states[-2:]:
-        for tyre_on in (True, False):
-            _check_wheels(sim, js, ls, fz_b, mx, my, spring, tyre_on, kernel=jit.wheel_kernel)
-    args = _snapshot_args(sim)
-    for a, b in zip(ck.snapshot_kernel(*args), jit.snapshot_kernel(*args)):
-        assert a.tobytes() == b.tobytes()
-
-
 def test_the_c_snapshot_before_the_first_step_and_steered_and_driven_is_the_scalar_one():
     """``Simulator.state()`` on the C snapshot against ``state_reference()``, every field bit for bit,
     before the first step (no one-step accelerations) and in a left turn (every term non-zero)."""
@@ -233,7 +220,7 @@ def test_the_c_snapshot_before_the_first_step_and_steered_and_driven_is_the_scal
         assert st.tip_side_trailer == "right" and abs(st.ay_trailer_mps2) > 0.5 and st.llt_b > 0.05
 
 
-def test_a_default_simulator_imports_no_numba():
+def test_a_default_simulator_runs_the_c_kernels_and_imports_no_numba():
     code = (
         "import sys; from testbed.sim.simulator import Simulator; from testbed.vehicle.params import default_vehicle\n"
         "s = Simulator(default_vehicle('full'), 0.001, initial_speed_mps=10.0); s.step(0.0, 0.0); s.state()\n"
