@@ -151,14 +151,15 @@ def _roll_coefficients(p: NominalParams) -> tuple[float, float, float, float]:
 
 def _rk4(
     x: list[float], coef: tuple[float, float, float, float], dt_s: float, substeps: int
-) -> tuple[tuple[float, float, float, float, float, float], tuple[complex, complex, complex, complex, float]]:
-    """``discrete_process`` on Python floats: the same RK4 stages, operation for operation (bit-identical).
+) -> tuple[tuple[float, float, float, float, float, float], tuple[float, ...]]:
+    """``discrete_process`` on Python floats: the same RK4 stages, operation for operation (bit-identical
+    to the numpy version it replaced, commit 182045e).
 
     Returns the next state and the entries of F that are not those of the identity. F's structure, from
     A's (``process_jacobian``): rows 3 and 5 stay unit rows, rows 2 and 4 are unit rows plus F[2,3] = F[4,5],
-    and rows 0, 1 have entries in columns 0, 1, 4, 5 only. Those eight are carried as four complex numbers,
-    column 0 + i column 1 and column 4 + i column 5 of rows 0 and 1, so that one complex multiply by a real
-    stage coefficient does two columns; its parts are exactly the two real products (x·c − y·0 = x·c).
+    and rows 0, 1 have entries in columns 0, 1, 4, 5 only: (F[0,0], F[0,1], F[0,4], F[0,5], F[1,0], F[1,1],
+    F[1,4], F[1,5], F[4,5]). Per stage, the variational equation's rows are dΦ[0] = Φ[1] and
+    dΦ[1] = a10 Φ[0] + a11 Φ[1] + a14 Φ[4], with Φ[4] = (0, 0, 0, 0, 1, F[4,5]) at the stage.
     """
     c_grav, c_ay, c_k, c_c = coef
     phi, dphi, ax, dax, ay, day = x
@@ -166,68 +167,119 @@ def _rk4(
     hh = 0.5 * h
     h6 = h / 6.0
     a11 = -c_c
-    m0a, m1a, m0b, m1b = 1.0 + 0j, 1j, 0j, 0j  # F[0,0] + iF[0,1], F[1,0] + iF[1,1], F[0,4] + iF[0,5], F[1,4] + iF[1,5]
-    p45 = 0.0  # F[4,5] = F[2,3]
-    # the RK4 sums of the constant rates Ȧ_x, Ȧ_y and of F[4,5]'s rate 1 (the same expressions as per stage)
+    # F rows 0, 1 at columns 0, 1, 4, 5, and F[4,5]
+    f00, f01, f04, f05 = 1.0, 0.0, 0.0, 0.0
+    f10, f11, f14, f15 = 0.0, 1.0, 0.0, 0.0
+    p45 = 0.0
     sum_ax = dax + 2.0 * dax + 2.0 * dax + dax
     sum_ay = day + 2.0 * day + 2.0 * day + day
     inc45 = h6 * (1.0 + 2.0 * 1.0 + 2.0 * 1.0 + 1.0)
     cos, sin = math.cos, math.sin
     for _ in range(substeps):
+        q2, q4 = p45 + hh, p45 + h  # F[4,5] at stages 2-3 and 4
+        # stage 1 (at the sub-step's start: the stage values are F itself)
         c, s = cos(phi), sin(phi)
         cay = c_ay * ay
-        k1p, k1d = dphi, c_grav * s + cay * c - c_k * phi - c_c * dphi
-        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
-        l1_0a, l1_1a = m1a, a10 * m0a + a11 * m1a
-        l1_0b, l1_1b = m1b, a10 * m0b + a11 * m1b + a14 * complex(1.0, p45)
-
-        phi2, dphi2, ay2, p452 = phi + hh * k1p, dphi + hh * k1d, ay + hh * day, p45 + hh
-        m0a2, m1a2, m0b2, m1b2 = m0a + hh * l1_0a, m1a + hh * l1_1a, m0b + hh * l1_0b, m1b + hh * l1_1b
+        k1p = dphi
+        k1d = c_grav * s + cay * c - c_k * phi - c_c * dphi
+        a10 = c_grav * c - cay * s - c_k
+        a14 = c_ay * c
+        l1_00, l1_01, l1_04, l1_05 = f10, f11, f14, f15
+        l1_10 = a10 * f00 + a11 * f10
+        l1_11 = a10 * f01 + a11 * f11
+        l1_14 = a10 * f04 + a11 * f14 + a14
+        l1_15 = a10 * f05 + a11 * f15 + a14 * p45
+        # stage 2
+        phi2 = phi + hh * k1p
+        dphi2 = dphi + hh * k1d
+        ay2 = ay + hh * day
+        g00 = f00 + hh * l1_00
+        g01 = f01 + hh * l1_01
+        g04 = f04 + hh * l1_04
+        g05 = f05 + hh * l1_05
+        g10 = f10 + hh * l1_10
+        g11 = f11 + hh * l1_11
+        g14 = f14 + hh * l1_14
+        g15 = f15 + hh * l1_15
         c, s = cos(phi2), sin(phi2)
         cay = c_ay * ay2
-        k2p, k2d = dphi2, c_grav * s + cay * c - c_k * phi2 - c_c * dphi2
-        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
-        l2_0a, l2_1a = m1a2, a10 * m0a2 + a11 * m1a2
-        l2_0b, l2_1b = m1b2, a10 * m0b2 + a11 * m1b2 + a14 * complex(1.0, p452)
-
-        phi3, dphi3 = phi + hh * k2p, dphi + hh * k2d  # A_y and F[4,5] as in stage 2
-        m0a3, m1a3, m0b3, m1b3 = m0a + hh * l2_0a, m1a + hh * l2_1a, m0b + hh * l2_0b, m1b + hh * l2_1b
+        k2p = dphi2
+        k2d = c_grav * s + cay * c - c_k * phi2 - c_c * dphi2
+        a10 = c_grav * c - cay * s - c_k
+        a14 = c_ay * c
+        l2_00, l2_01, l2_04, l2_05 = g10, g11, g14, g15
+        l2_10 = a10 * g00 + a11 * g10
+        l2_11 = a10 * g01 + a11 * g11
+        l2_14 = a10 * g04 + a11 * g14 + a14
+        l2_15 = a10 * g05 + a11 * g15 + a14 * q2
+        # stage 3
+        phi3 = phi + hh * k2p
+        dphi3 = dphi + hh * k2d
+        g00 = f00 + hh * l2_00
+        g01 = f01 + hh * l2_01
+        g04 = f04 + hh * l2_04
+        g05 = f05 + hh * l2_05
+        g10 = f10 + hh * l2_10
+        g11 = f11 + hh * l2_11
+        g14 = f14 + hh * l2_14
+        g15 = f15 + hh * l2_15
         c, s = cos(phi3), sin(phi3)
-        k3p, k3d = dphi3, c_grav * s + cay * c - c_k * phi3 - c_c * dphi3
-        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
-        l3_0a, l3_1a = m1a3, a10 * m0a3 + a11 * m1a3
-        l3_0b, l3_1b = m1b3, a10 * m0b3 + a11 * m1b3 + a14 * complex(1.0, p452)
-
-        phi4, dphi4, ay4, p454 = phi + h * k3p, dphi + h * k3d, ay + h * day, p45 + h
-        m0a4, m1a4, m0b4, m1b4 = m0a + h * l3_0a, m1a + h * l3_1a, m0b + h * l3_0b, m1b + h * l3_1b
+        k3p = dphi3
+        k3d = c_grav * s + cay * c - c_k * phi3 - c_c * dphi3
+        a10 = c_grav * c - cay * s - c_k
+        a14 = c_ay * c
+        l3_00, l3_01, l3_04, l3_05 = g10, g11, g14, g15
+        l3_10 = a10 * g00 + a11 * g10
+        l3_11 = a10 * g01 + a11 * g11
+        l3_14 = a10 * g04 + a11 * g14 + a14
+        l3_15 = a10 * g05 + a11 * g15 + a14 * q2
+        # stage 4
+        phi4 = phi + h * k3p
+        dphi4 = dphi + h * k3d
+        ay4 = ay + h * day
+        g00 = f00 + h * l3_00
+        g01 = f01 + h * l3_01
+        g04 = f04 + h * l3_04
+        g05 = f05 + h * l3_05
+        g10 = f10 + h * l3_10
+        g11 = f11 + h * l3_11
+        g14 = f14 + h * l3_14
+        g15 = f15 + h * l3_15
         c, s = cos(phi4), sin(phi4)
         cay = c_ay * ay4
-        k4p, k4d = dphi4, c_grav * s + cay * c - c_k * phi4 - c_c * dphi4
-        a10, a14 = c_grav * c - cay * s - c_k, c_ay * c
-        l4_0a, l4_1a = m1a4, a10 * m0a4 + a11 * m1a4
-        l4_0b, l4_1b = m1b4, a10 * m0b4 + a11 * m1b4 + a14 * complex(1.0, p454)
-
+        k4p = dphi4
+        k4d = c_grav * s + cay * c - c_k * phi4 - c_c * dphi4
+        a10 = c_grav * c - cay * s - c_k
+        a14 = c_ay * c
+        l4_00, l4_01, l4_04, l4_05 = g10, g11, g14, g15
+        l4_10 = a10 * g00 + a11 * g10
+        l4_11 = a10 * g01 + a11 * g11
+        l4_14 = a10 * g04 + a11 * g14 + a14
+        l4_15 = a10 * g05 + a11 * g15 + a14 * q4
         phi = phi + h6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
         dphi = dphi + h6 * (k1d + 2.0 * k2d + 2.0 * k3d + k4d)
         ax = ax + h6 * sum_ax
         ay = ay + h6 * sum_ay
-        m0a = m0a + h6 * (l1_0a + 2.0 * l2_0a + 2.0 * l3_0a + l4_0a)
-        m1a = m1a + h6 * (l1_1a + 2.0 * l2_1a + 2.0 * l3_1a + l4_1a)
-        m0b = m0b + h6 * (l1_0b + 2.0 * l2_0b + 2.0 * l3_0b + l4_0b)
-        m1b = m1b + h6 * (l1_1b + 2.0 * l2_1b + 2.0 * l3_1b + l4_1b)
+        f00 = f00 + h6 * (l1_00 + 2.0 * l2_00 + 2.0 * l3_00 + l4_00)
+        f01 = f01 + h6 * (l1_01 + 2.0 * l2_01 + 2.0 * l3_01 + l4_01)
+        f04 = f04 + h6 * (l1_04 + 2.0 * l2_04 + 2.0 * l3_04 + l4_04)
+        f05 = f05 + h6 * (l1_05 + 2.0 * l2_05 + 2.0 * l3_05 + l4_05)
+        f10 = f10 + h6 * (l1_10 + 2.0 * l2_10 + 2.0 * l3_10 + l4_10)
+        f11 = f11 + h6 * (l1_11 + 2.0 * l2_11 + 2.0 * l3_11 + l4_11)
+        f14 = f14 + h6 * (l1_14 + 2.0 * l2_14 + 2.0 * l3_14 + l4_14)
+        f15 = f15 + h6 * (l1_15 + 2.0 * l2_15 + 2.0 * l3_15 + l4_15)
         p45 = p45 + inc45
-    return (phi, dphi, ax, dax, ay, day), (m0a, m1a, m0b, m1b, p45)
+    return (phi, dphi, ax, dax, ay, day), (f00, f01, f04, f05, f10, f11, f14, f15, p45)
 
 
 _EYE6 = np.eye(_NX)
-_F_FLAT = (0, 1, 4, 5, 6, 7, 10, 11, 15, 29)  # F[0,0], F[0,1], F[0,4], F[0,5], F[1,0], ..., F[2,3], F[4,5]
+_F_FLAT = (0, 1, 4, 5, 6, 7, 10, 11, 29, 15)  # F[0,0], F[0,1], F[0,4], F[0,5], F[1,0], ..., F[4,5], F[2,3]
 
 
-def _f_matrix(fe: tuple[complex, complex, complex, complex, float]) -> np.ndarray:
+def _f_matrix(fe: tuple[float, ...]) -> np.ndarray:
     """F (6, 6) from ``_rk4``'s entries."""
-    m0a, m1a, m0b, m1b, p45 = fe
     f = _EYE6.copy()
-    f.put(_F_FLAT, (m0a.real, m0a.imag, m0b.real, m0b.imag, m1a.real, m1a.imag, m1b.real, m1b.imag, p45, p45))
+    f.put(_F_FLAT, (*fe, fe[-1]))
     return f
 
 
@@ -679,14 +731,15 @@ def llt_a_variance(
     if not good:
         return math.nan
     c1, c2, c3 = p.friction_c1, p.friction_c2, p.friction_c3
-
-    def dmu(slip: float) -> float:  # f'(|s|), the slope of eq. 9 (the sign of s cancels in the square)
-        return c1 * c2 * math.exp(-c2 * abs(slip)) - c3
-
+    c12 = c1 * c2
+    exp = math.exp
     var_noise = 0.0
     for ax in good:
         total = ax.mu_l + ax.mu_r
-        var_noise += 4.0 * (ax.mu_r**2 * dmu(ax.slip_l) ** 2 + ax.mu_l**2 * dmu(ax.slip_r) ** 2) / total**4
+        # f'(|s|) = c1 c2 e^(−c2 |s|) − c3, the slope of eq. 9 (the sign of s cancels in the square)
+        dmu_l = c12 * exp(-c2 * abs(ax.slip_l)) - c3
+        dmu_r = c12 * exp(-c2 * abs(ax.slip_r)) - c3
+        var_noise += 4.0 * (ax.mu_r**2 * dmu_l**2 + ax.mu_l**2 * dmu_r**2) / total**4
     var_noise *= tuning.slip_sd**2 / len(good) ** 2
     now = axle_disagreement(result)
     disagreement = max(0.0 if math.isnan(now) else now, 0.0 if math.isnan(disagreement_mean) else disagreement_mean)
@@ -771,8 +824,8 @@ class TrailerEKF(ExtendedKalmanFilter):
 
     def predict_x(self, u=0) -> None:
         """Nonlinear process (RK4) and, for the covariance step that follows, F and van Loan's Q."""
-        assert self.x.shape == (_NX, 1), self.x.shape
         xl = self.x[:, 0].tolist()
+        assert len(xl) == _NX, self.x.shape
         dt = self.step_s
         x_next, fe = _rk4(xl, self._coef, dt, self.tuning.substeps)
         self.F = _f_matrix(fe)
@@ -896,9 +949,8 @@ class TrailerEKF(ExtendedKalmanFilter):
             raise np.linalg.LinAlgError(f"singular innovation covariance S (LAPACK dgesv info {info})")
         self.SI = si
         self.K = pht.dot(si)
-        z_rows = [z[i] for i in rows]
-        z_col = np.array(z_rows).reshape(m, 1)
-        self.y = z_col - np.array([hx[i] for i in rows]).reshape(m, 1)
+        z_col = np.array([z[i] for i in rows]).reshape(m, 1)
+        self.y = np.array([z[i] - hx[i] for i in rows]).reshape(m, 1)
         self.x = self.x + np.dot(self.K, self.y)
         i_kh = self._I - np.dot(self.K, h)
         self.P = np.dot(i_kh, self.P).dot(i_kh.T) + np.dot(self.K, r).dot(self.K.T)

@@ -106,6 +106,48 @@ def test_van_loan_noise_of_a_random_walk_is_the_closed_form():
     np.testing.assert_allclose(q, 7.0 * np.array([[0.1**3 / 3, 0.1**2 / 2], [0.1**2 / 2, 0.1]]), rtol=1e-12)
 
 
+def _numpy_discrete_process(x, p, dt_s, substeps=4):
+    """discrete_process as it was before issue 14 (numpy stages), the reference of the float version."""
+    xk = np.array(x, dtype=float)
+    phi_m = np.eye(6)
+    h = dt_s / substeps
+    j = p.roll_inertia_about_axis_kg_m2
+    c_grav = p.sprung_mass_kg * p.g_mps2 * p.cg_to_roll_axis_m / j
+    c_ay = p.sprung_mass_kg * p.cg_to_roll_axis_m / j
+    c_k = p.roll_stiffness_nm_per_rad / j
+    c_c = p.roll_damping_nms_per_rad / j
+
+    def stage(xs, ms):
+        phi, dphi, _ax, dax, ay, day = xs
+        c, s = math.cos(phi), math.sin(phi)
+        f = np.array([dphi, c_grav * s + c_ay * ay * c - c_k * phi - c_c * dphi, dax, 0.0, day, 0.0])
+        a10, a11, a14 = c_grav * c - c_ay * ay * s - c_k, -c_c, c_ay * c
+        dm = np.zeros((6, 6))
+        dm[0] = ms[1]
+        dm[1] = a10 * ms[0] + a11 * ms[1] + a14 * ms[4]
+        dm[2] = ms[3]
+        dm[4] = ms[5]
+        return f, dm
+
+    for _ in range(substeps):
+        k1, l1 = stage(xk, phi_m)
+        k2, l2 = stage(xk + 0.5 * h * k1, phi_m + 0.5 * h * l1)
+        k3, l3 = stage(xk + 0.5 * h * k2, phi_m + 0.5 * h * l2)
+        k4, l4 = stage(xk + h * k3, phi_m + h * l3)
+        xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        phi_m = phi_m + (h / 6.0) * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
+    return xk, phi_m
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.013, 0.2])
+def test_discrete_process_is_bit_identical_to_the_numpy_stages(dt):
+    for x in random_states(20, 12) * 3.0:
+        x_ref, f_ref = _numpy_discrete_process(x, P, dt)
+        x_new, f_new = discrete_process(x, P, dt)
+        np.testing.assert_array_equal(x_new, x_ref)
+        np.testing.assert_array_equal(f_new, f_ref)
+
+
 @pytest.mark.parametrize("dt", [0.1, 0.01, 0.05, 0.113, 0.2])
 def test_noise_series_equals_van_loan(dt):
     # TrailerEKF's Q (issue 14: the Taylor series of van Loan's integral on floats) against the 12x12
