@@ -340,6 +340,7 @@ class AdaptiveLLT(Estimator):
         self._P = np.diag([tu.roll_sigma0_rad**2, tu.gyro_bias_sigma0_radps**2])
         self._roll_initialised = False
         self._cal = _Calibration()
+        self._wheel_k: tuple[int, np.ndarray] | None = None  # (wheel_n, wheel_factors()) last computed
         self._r_prev_straight: float | None = None
         self._phi0 = 0.0
         self._z_sum = 0.0
@@ -602,7 +603,10 @@ class AdaptiveLLT(Estimator):
         tu, p = self.tuning, self.params
         if not (np.all(np.isfinite(omega)) and math.isfinite(yaw_rate) and math.isfinite(v_ref)):
             return None
-        w = omega * self._cal.wheel_factors() * p.wheel_radius_m
+        # the factors change only with the wheel calibration (wheel_sum and wheel_n are updated together)
+        if self._wheel_k is None or self._wheel_k[0] != self._cal.wheel_n:
+            self._wheel_k = (self._cal.wheel_n, self._cal.wheel_factors())
+        w = omega * self._wheel_k[1] * p.wheel_radius_m
         v_steer = 0.5 * (w[_STEER[0]] + w[_STEER[1]])
         if v_steer < tu.min_speed_mps:
             return None
@@ -625,4 +629,7 @@ class AdaptiveLLT(Estimator):
             vars_.append(var)
         if not llts:
             return None
-        return float(np.mean(llts)), float(np.mean(vars_)) / len(llts) + 0.0
+        # the means of one or two values as np.mean computes them: a, or (a + b) / 2
+        if len(llts) == 1:
+            return float(llts[0]), float(vars_[0]) + 0.0
+        return float((llts[0] + llts[1]) / 2), float((vars_[0] + vars_[1]) / 2) / 2 + 0.0
