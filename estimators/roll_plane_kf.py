@@ -133,6 +133,28 @@ def _nominal_discrete(p: NominalParams, dt_s: float, q_roll: float) -> tuple[np.
     return out
 
 
+def _kf_update(kf: KalmanFilter, z: float) -> None:
+    """filterpy's ``KalmanFilter.update`` for the one measurement ``z`` with ``kf.H`` and ``kf.R``: the same
+    ``dot`` calls (Joseph form) and attributes, without its per-call generality (``reshape_z``, ``deepcopy`` of
+    z, ``np.linalg.inv`` of the 1×1 S: S⁻¹ = 1/S). About 20 µs less per sample (issue 14)."""
+    kf._log_likelihood = None
+    kf._likelihood = None
+    kf._mahalanobis = None
+    h, r = kf.H, kf.R
+    z_col = np.array([[z]])
+    kf.y = z_col - np.dot(h, kf.x)
+    pht = np.dot(kf.P, h.T)
+    kf.S = np.dot(h, pht) + r
+    kf.SI = 1.0 / kf.S
+    kf.K = np.dot(pht, kf.SI)
+    kf.x = kf.x + np.dot(kf.K, kf.y)
+    i_kh = kf._I - np.dot(kf.K, h)
+    kf.P = np.dot(np.dot(i_kh, kf.P), i_kh.T) + np.dot(np.dot(kf.K, r), kf.K.T)
+    kf.z = z_col
+    kf.x_post = kf.x.copy()
+    kf.P_post = kf.P.copy()
+
+
 class RollPlaneKF(Estimator):
     """Linear KF on [φ, φ̇]: input trailer a_y, measurement trailer roll rate; outputs LLT_B only.
 
@@ -220,7 +242,7 @@ class RollPlaneKF(Estimator):
             y = rate - float(self.kf.x[1, 0])
             s = float(self.kf.P[1, 1]) + self.tuning.sd_roll_rate_radps**2
             if y * y <= self.tuning.gate_chi2 * s or self._gated_run + 1 >= self.tuning.gate_reset_samples:
-                self.kf.update(np.array([[rate]]))
+                _kf_update(self.kf, rate)
                 self._gated_run = 0
             else:
                 self._gated_run += 1

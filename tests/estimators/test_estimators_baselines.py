@@ -1,5 +1,6 @@
 """Baselines static_ay and roll_plane_kf: closed-form steady states, filter step response, discretisation."""
 
+import copy
 import math
 
 import numpy as np
@@ -7,7 +8,7 @@ import pytest
 from scipy.linalg import expm
 
 from estimators.nominal import NominalParams
-from estimators.roll_plane_kf import RollPlaneKF, roll_plane_discrete, roll_plane_llt, roll_plane_model
+from estimators.roll_plane_kf import RollPlaneKF, _kf_update, roll_plane_discrete, roll_plane_llt, roll_plane_model
 from estimators.static_ay import StaticAy, static_llt
 
 P = NominalParams()
@@ -108,3 +109,16 @@ def test_roll_plane_nan_roll_rate_skips_the_update_and_nan_ay_holds():
 def test_roll_plane_missing_field():
     with pytest.raises(KeyError, match="roll_rate_trailer_radps"):
         RollPlaneKF(P).step({"time_s": 0.0, "ay_trailer_imu_mps2": 0.0})
+
+
+def test_roll_plane_kf_update_equals_filterpy_update():
+    # roll_plane_kf writes filterpy's KalmanFilter.update out for its one measurement (issue 14)
+    est = RollPlaneKF(NominalParams())
+    kf = est.kf
+    kf.x = np.array([[0.02], [-0.01]])
+    kf.P = np.array([[3e-4, 1e-5], [1e-5, 2e-3]])
+    ref = copy.deepcopy(kf)
+    _kf_update(kf, 0.03)
+    ref.update(np.array([[0.03]]))
+    for name in ("x", "P", "y", "S", "SI", "K", "z", "x_post", "P_post"):
+        np.testing.assert_array_equal(getattr(kf, name), getattr(ref, name), err_msg=name)
