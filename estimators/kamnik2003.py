@@ -29,7 +29,7 @@ obtained by integrating the variational equation dΦ/dt = A(x(t)) Φ with the sa
 Runge-Kutta map and its derivative commute, so this is exact to rounding, not an approximation).
 The discrete process noise Q_k is van Loan's exact integral ∫ e^(Aτ) Q_c e^(Aᵀτ) dτ over the step for the
 continuous model linearised at the current estimate (in the filter: its Taylor series summed to rounding,
-``_process_noise_series``; ``discrete_process_noise`` is the 12×12 exponential it is tested against).
+``_process_noise_entries``; ``discrete_process_noise`` is the 12×12 exponential it is tested against).
 
 Equations 27-31 are filterpy 2.0's ``ExtendedKalmanFilter`` (Joseph-form covariance update); ``TrailerEKF``
 writes filterpy's predict and update equations out, with the model on Python floats, for speed (issue 14).
@@ -268,15 +268,17 @@ def _rk4(
     return (phi, dphi, ax, dax, ay, day), (f00, f01, f04, f05, f10, f11, f14, f15, p45)
 
 
-_EYE6 = np.eye(_NX)
-_F_FLAT = (0, 1, 4, 5, 6, 7, 10, 11, 29, 15)  # F[0,0], F[0,1], F[0,4], F[0,5], F[1,0], ..., F[4,5], F[2,3]
-
-
-def _f_matrix(fe: tuple[float, ...]) -> np.ndarray:
-    """F (6, 6) from ``_rk4``'s entries."""
-    f = _EYE6.copy()
-    f.put(_F_FLAT, (*fe, fe[-1]))
-    return f
+def _f_entries(fe: tuple[float, ...]) -> tuple[float, ...]:
+    """F's 36 entries, row by row, from ``_rk4``'s."""
+    f00, f01, f04, f05, f10, f11, f14, f15, p45 = fe
+    return (
+        *(f00, f01, 0.0, 0.0, f04, f05),
+        *(f10, f11, 0.0, 0.0, f14, f15),
+        *(0.0, 0.0, 1.0, p45, 0.0, 0.0),
+        *(0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+        *(0.0, 0.0, 0.0, 0.0, 1.0, p45),
+        *(0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+    )
 
 
 def discrete_process(x, p: NominalParams, dt_s: float, substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -287,7 +289,7 @@ def discrete_process(x, p: NominalParams, dt_s: float, substeps: int = 4) -> tup
     are ``process_rhs`` / ``process_jacobian`` inlined on Python floats, using A's sparsity (``_rk4``).
     """
     xk, fe = _rk4(_vec(x, _NX, "x").tolist(), _roll_coefficients(p), float(dt_s), int(substeps))
-    return np.array(xk), _f_matrix(fe)
+    return np.array(xk), np.array(_f_entries(fe)).reshape(_NX, _NX)
 
 
 def expm_small(m: np.ndarray) -> np.ndarray:
@@ -295,7 +297,7 @@ def expm_small(m: np.ndarray) -> np.ndarray:
 
     Pure numpy products: ``scipy.linalg.expm`` on the 12×12 van Loan matrix runs ~14× slower when
     OpenBLAS threads compete on a loaded machine (measured: 0.19 ms vs 0.014 ms). The filter's step uses
-    ``_process_noise_series`` and this only for steps that series does not converge on. After scaling,
+    ``_process_noise_entries`` and this only for steps that series does not converge on. After scaling,
     ‖m/2^s‖₁ ≤ 0.5, so the truncation error is < 0.5^19/19! ≈ 2e-23
     relative, below rounding; checked against scipy in the tests.
     """
@@ -335,10 +337,11 @@ _SERIES_TOL = 2.0**-56  # a term below this fraction of every partial sum it add
 _SERIES_MAX_TERMS = 40
 
 
-def _process_noise_series(
+def _process_noise_entries(
     a10: float, a11: float, a14: float, q_roll: float, q_ax: float, q_ay: float, dt_s: float
-) -> np.ndarray | None:
-    """``discrete_process_noise(process_jacobian(x), qc, dt_s)`` for this model's A and diagonal Q_c, by series.
+) -> tuple[float, ...] | None:
+    """``discrete_process_noise(process_jacobian(x), qc, dt_s)`` for this model's A and diagonal Q_c, by series;
+    its 36 entries row by row.
 
     A's only state-dependent entries are a10 = ∂φ̈/∂φ, a11 = ∂φ̈/∂φ̇ and a14 = ∂φ̈/∂A_y. The (A_x, Ȧ_x) pair is
     decoupled: its block is q_ax [[Δt³/3, Δt²/2], [Δt²/2, Δt]]. For (φ, φ̇, A_y, Ȧ_y), Q_k = Σ_k Δt^(k+1)/(k+1)!
@@ -429,16 +432,22 @@ def _process_noise_series(
     s33 = dt_s * q_ay
     dt2 = dt_s * dt_s
     x22, x23, x33 = q_ax * (dt2 * dt_s) / 3.0, q_ax * dt2 / 2.0, q_ax * dt_s
-    return np.array(
-        (
-            *(s00, s01, 0.0, 0.0, s02, s03),
-            *(s01, s11, 0.0, 0.0, s12, s13),
-            *(0.0, 0.0, x22, x23, 0.0, 0.0),
-            *(0.0, 0.0, x23, x33, 0.0, 0.0),
-            *(s02, s12, 0.0, 0.0, s22, s23),
-            *(s03, s13, 0.0, 0.0, s23, s33),
-        )
-    ).reshape(_NX, _NX)
+    return (
+        *(s00, s01, 0.0, 0.0, s02, s03),
+        *(s01, s11, 0.0, 0.0, s12, s13),
+        *(0.0, 0.0, x22, x23, 0.0, 0.0),
+        *(0.0, 0.0, x23, x33, 0.0, 0.0),
+        *(s02, s12, 0.0, 0.0, s22, s23),
+        *(s03, s13, 0.0, 0.0, s23, s33),
+    )
+
+
+def _process_noise_series(
+    a10: float, a11: float, a14: float, q_roll: float, q_ax: float, q_ay: float, dt_s: float
+) -> np.ndarray | None:
+    """``_process_noise_entries`` as a (6, 6) array, or ``None``."""
+    q = _process_noise_entries(a10, a11, a14, q_roll, q_ax, q_ay, dt_s)
+    return None if q is None else np.array(q).reshape(_NX, _NX)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -768,7 +777,7 @@ class TrailerEKF(ExtendedKalmanFilter):
     Cost (issue 14): ``predict`` and the measurement update are filterpy's equations written out here
     rather than called, with the model evaluated on Python floats from constants computed once per filter:
     ``predict`` is filterpy's ``predict`` (``P = F P Fᵀ + Q``, the same ``dot`` calls) with ``predict_x`` on
-    ``_rk4`` (bit-identical to ``discrete_process``) and Q from ``_process_noise_series`` (van Loan's
+    ``_rk4`` (bit-identical to ``discrete_process``) and Q from ``_process_noise_entries`` (van Loan's
     integral by its Taylor series, to rounding; ``discrete_process_noise`` if that does not converge);
     ``_update`` is filterpy's ``update`` (the same ``dot`` calls, Joseph form, the same attributes set)
     with h(x) and H evaluated once per sample for the innovation gate and the update, and S⁻¹ by LAPACK's
@@ -824,12 +833,16 @@ class TrailerEKF(ExtendedKalmanFilter):
         assert len(xl) == _NX, self.x.shape
         dt = self.step_s
         x_next, fe = _rk4(xl, self._coef, dt, self.tuning.substeps)
-        self.F = _f_matrix(fe)
         mg_hr, m_hr, k_roll, j, a11 = self._a
         c, s = math.cos(xl[0]), math.sin(xl[0])
         # process_jacobian's a10, a11, a14, same expressions
-        q = _process_noise_series((mg_hr * c - m_hr * xl[4] * s - k_roll) / j, a11, m_hr * c / j, *self._qc, dt)
-        self.Q = q if q is not None else discrete_process_noise(process_jacobian(xl, self.params), self.tuning.qc, dt)
+        q = _process_noise_entries((mg_hr * c - m_hr * xl[4] * s - k_roll) / j, a11, m_hr * c / j, *self._qc, dt)
+        if q is not None:
+            fq = np.array(_f_entries(fe) + q).reshape(2, _NX, _NX)  # one array for both
+            self.F, self.Q = fq[0], fq[1]
+        else:
+            self.F = np.array(_f_entries(fe)).reshape(_NX, _NX)
+            self.Q = discrete_process_noise(process_jacobian(xl, self.params), self.tuning.qc, dt)
         self.x = np.array(x_next).reshape(_NX, 1)
 
     def predict(self, u=0) -> None:
@@ -1076,7 +1089,6 @@ class Kamnik2003(Estimator):
         t = read_field(sample, "time_s", self.name)
         elapsed = check_time(self._t_prev, t, self.name)
         clean, _rejected = self.gate.check(sample)
-        imu = [clean[f] for f in _IMU_FIELDS]
         tractor = tractor_slip(clean, self.params, self.validity, who=self.name)
         self.last_tractor = tractor
         d_now = axle_disagreement(tractor)
@@ -1091,7 +1103,8 @@ class Kamnik2003(Estimator):
             llt_a_variance(tractor, self.params, self.tuning, self._disagreement_mean) if tractor.valid else math.nan
         )
         use_a = tractor.valid and math.sqrt(var_a) <= self.tuning.max_llt_a_sd
-        z = [*imu, tractor.llt_a if use_a else math.nan]
+        z = [clean[f] for f in _IMU_FIELDS]
+        z.append(tractor.llt_a if use_a else math.nan)
 
         fresh = False
         if self._t_prev is not None:
