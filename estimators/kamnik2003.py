@@ -90,6 +90,7 @@ MEASUREMENT_FIELDS: tuple[str, ...] = (
 )
 """The five measurement rows, in order; the first four are sample fields, the last is the tractor estimate."""
 _IMU_FIELDS = MEASUREMENT_FIELDS[:4]
+_ALL_ROWS = tuple(range(len(MEASUREMENT_FIELDS)))
 
 _NX = 6
 _NZ = 5
@@ -892,7 +893,7 @@ class TrailerEKF(ExtendedKalmanFilter):
 
     def _innovation(self, hx: list[float], h_rows: list[list[float]], rows: tuple[int, ...]) -> _Innovation:
         """H, R, P Hᵀ and S = H P Hᵀ + R of the rows ``rows`` (filterpy's ``update``, the same ``dot`` calls)."""
-        if len(rows) == _NZ:
+        if rows == _ALL_ROWS:
             h, r = np.array(h_rows), self.R
         else:
             h, r = np.array([h_rows[i] for i in rows]), self.R.take(rows, 0).take(rows, 1)

@@ -349,3 +349,26 @@ def test_time_going_back_or_standing_still_fails_loudly_naming_the_estimator():
         est.step(model_sample(0.05, x, P))
     with pytest.raises(ValueError, match="^kamnik2003: sample field 'time_s' must increase"):
         est.step(model_sample(0.1, x, P))
+
+
+def test_update_rows_in_any_order_equal_the_filterpy_update():
+    # the rows index z, H and R alike, whatever their order (five rows in another order are not "all five")
+    tuning = Kamnik2003Tuning()
+    z = np.array([0.02, 0.3, 2.4, 9.7, 0.35])
+    for rows in [(4, 3, 2, 1, 0), (3, 1), (1, 0, 2, 4, 3)]:
+        ours = TrailerEKF(P, 0.1, tuning, x0=[0.03, 0.01, 0.2, 0.0, 2.0, 0.5])
+        ours.predict()
+        ref = copy.deepcopy(ours)
+        idx = list(rows)
+        ours.update_rows(z, rows)
+        ExtendedKalmanFilter.update(
+            ref,
+            z[idx].reshape(-1, 1),
+            lambda xc, idx=idx: measurement_jacobian(xc[:, 0], P)[idx],
+            lambda xc, idx=idx: measurement(xc[:, 0], P)[idx].reshape(-1, 1),
+            R=ref.R[np.ix_(idx, idx)],
+        )
+        np.testing.assert_allclose(ours.x, ref.x, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ours.y, ref.y, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ours.P, ref.P, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ours.S, ref.S, rtol=1e-12, atol=1e-15)
