@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import contextlib
 import math
+import sys
 from collections.abc import Iterable, Iterator, Mapping
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -29,6 +30,7 @@ __all__ = [
     "output_problems",
     "collect_output_problems",
     "add_output_problems",
+    "sample_records",
     "format_output_problems",
 ]
 
@@ -36,6 +38,12 @@ LLT_LIMIT = 1.0 + 1e-9
 """|LLT| above this, flagged valid, is an output problem (LLT is a fraction of the axle load: in [-1, 1])."""
 
 _COLLECTORS: list[dict[str, dict[str, int]]] = []
+
+
+def sample_records(samples: pd.DataFrame) -> list[dict[str, float]]:
+    """A samples table as the records ``run_estimator`` feeds an estimator: convert once, run several
+    estimators on the list (each gets copies)."""
+    return cast("list[dict[str, float]]", samples.to_dict("records"))
 
 
 def run_estimator(estimator: Estimator, samples: pd.DataFrame | Iterable[Mapping[str, float]]) -> pd.DataFrame:
@@ -62,14 +70,24 @@ def run_estimator(estimator: Estimator, samples: pd.DataFrame | Iterable[Mapping
     return table
 
 
+_BLAS: dict[str, Any] = {}  # the threadpoolctl controller, and the module count it was made at
+
+
 def _one_blas_thread():
     """Run estimators on one BLAS thread: the numbers must not depend on how many threads the host's
-    BLAS happens to use (campaign workers, replay and a user's process then agree bit for bit)."""
+    BLAS happens to use (campaign workers, replay and a user's process then agree bit for bit).
+
+    One ``threadpoolctl.ThreadpoolController`` is kept and made again only when modules were imported
+    since (a new import may load another BLAS): finding the loaded libraries costs ~1-3 ms, which
+    ``threadpool_limits`` paid on every call (one per estimator per run)."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency; degrade to the host's setting
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    n_modules = len(sys.modules)
+    if _BLAS.get("modules") != n_modules:
+        _BLAS["controller"], _BLAS["modules"] = ThreadpoolController(), n_modules
+    return _BLAS["controller"].limit(limits=1, user_api="blas")
 
 
 def estimator_label(estimator: object) -> str:
@@ -103,8 +121,8 @@ def _run(estimator: Estimator, samples) -> pd.DataFrame:
     records: list[Mapping[str, float]]
     if isinstance(samples, pd.DataFrame):
         records = cast("list[Mapping[str, float]]", samples.to_dict("records"))
-    else:
-        records = list(samples)
+    else:  # copies: callers share one list of records between estimators (sample_records), none sees another's edits
+        records = [dict(r) for r in samples]
     n = len(records)
     out = {"time_s": np.empty(n)}
     for s in ESTIMATE_SIGNALS:

@@ -153,15 +153,17 @@ def xcorr_lag_s(time_s, truth, estimate, max_lag_s: float = MAX_LAG_S) -> float:
         return math.nan
     kmax = min(int(round(max_lag_s / dt)), n // 2)
     best_r, best_k = -math.inf, None
+    fa, fb = np.isfinite(a), np.isfinite(b)
+    need = max(3, n // 2)
     for k in sorted(range(-kmax, kmax + 1), key=abs):
         if k >= 0:
-            x, y = a[: n - k], b[k:]
+            x, y, ok = a[: n - k], b[k:], fa[: n - k] & fb[k:]
         else:
-            x, y = a[-k:], b[: n + k]
-        ok = np.isfinite(x) & np.isfinite(y)
-        if ok.sum() < max(3, n // 2):
+            x, y, ok = a[-k:], b[: n + k], fa[-k:] & fb[: n + k]
+        if np.count_nonzero(ok) < need:
             continue
-        xs, ys = x[ok] - x[ok].mean(), y[ok] - y[ok].mean()
+        xo, yo = x[ok], y[ok]
+        xs, ys = xo - xo.mean(), yo - yo.mean()
         den = math.sqrt(float(np.dot(xs, xs)) * float(np.dot(ys, ys)))
         if den <= 0:
             continue

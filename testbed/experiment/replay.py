@@ -30,7 +30,7 @@ from typing import cast
 import pandas as pd
 
 from estimators.registry import build_estimators
-from estimators.tables import run_estimator
+from estimators.tables import run_estimator, sample_records
 from testbed.errors import TestbedError
 from testbed.experiment.campaign.progress import Progress
 from testbed.experiment.config import RunConfig
@@ -146,9 +146,8 @@ def replay_run(
     """Tidy metrics of one logged run with ``estimators`` (default: those of its configuration, whose
     plug-ins are refused with ``ReplayError`` naming ``label`` unless ``trust_log``)."""
     specs = _recorded_estimators(logged, trust_log, label) if estimators is None else list(estimators)
-    estimates = {
-        name: run_estimator(est, logged.samples) for name, est in make_estimators(specs, logged.config).items()
-    }
+    records = sample_records(logged.samples)  # converted once for all the estimators
+    estimates = {name: run_estimator(est, records) for name, est in make_estimators(specs, logged.config).items()}
     return run_metrics(run_info_from(logged.config, logged.summary), logged.samples, estimates)
 
 

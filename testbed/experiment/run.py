@@ -39,7 +39,7 @@ import pandas as pd
 
 from estimators.base import SAMPLE_FIELDS, Estimator
 from estimators.registry import build_estimators
-from estimators.tables import format_output_problems, output_problems, run_estimator
+from estimators.tables import format_output_problems, output_problems, run_estimator, sample_records
 from testbed.experiment.config import (
     AUTO_DURATION,
     DEFAULT_ESTIMATORS,
@@ -273,8 +273,9 @@ def _estimate(
     rms: dict[str, dict[str, float | None]] = {}
     problems: dict[str, dict[str, int]] = {}
     rejections: dict[str, dict[str, int]] = {}
+    records = sample_records(samples)  # converted once for all the estimators
     for label, est in built.items():
-        table = run_estimator(est, samples)
+        table = run_estimator(est, records)
         estimates[label] = table
         counts = output_problems(table)
         if any(counts.values()):

@@ -225,3 +225,55 @@ def test_bad_nominal_parameter_names_the_field(field, value):
 def test_unstable_roll_model_is_rejected():
     with pytest.raises(NominalParamsError, match="roll stiffness"):
         dataclasses.replace(P, roll_stiffness_front_nm_per_rad=1.0, roll_stiffness_rear_nm_per_rad=1.0)
+
+
+# --- run_estimator's plumbing: shared records, the BLAS limit ------------------------------------------
+def test_estimators_sharing_one_list_of_records_do_not_see_each_others_edits():
+    """``sample_records`` converts a table once for several estimators; each gets copies, so an estimator
+    that writes into its sample changes nothing another one reads."""
+    import pandas as pd
+
+    from estimators.base import Estimate, Estimator
+    from estimators.tables import run_estimator, sample_records
+
+    class Scribbler(Estimator):
+        name = "scribbler"
+
+        def step(self, sample):
+            sample["ay_trailer_imu_mps2"] = 99.0
+            return Estimate(llt_b=0.0, llt_b_valid=True)
+
+    class Reader(Estimator):
+        name = "reader"
+
+        def step(self, sample):
+            return Estimate(llt_b=sample["ay_trailer_imu_mps2"] / 100.0, llt_b_valid=True)
+
+    table = pd.DataFrame({"time_s": [0.0, 0.1, 0.2], "ay_trailer_imu_mps2": [1.0, 2.0, 3.0]})
+    records = sample_records(table)
+    run_estimator(Scribbler(), records)
+    got = run_estimator(Reader(), records)
+    assert got["llt_b"].tolist() == [0.01, 0.02, 0.03]
+    assert [r["ay_trailer_imu_mps2"] for r in records] == [1.0, 2.0, 3.0]
+
+
+def test_the_blas_limit_is_one_thread_and_its_controller_is_made_again_after_an_import(monkeypatch):
+    """``_one_blas_thread`` keeps one threadpoolctl controller (finding the libraries costs ~1-3 ms a call)
+    and makes a new one when modules were imported since; inside it every BLAS runs one thread."""
+    import sys
+    import types
+
+    from threadpoolctl import threadpool_info
+
+    from estimators import tables
+
+    with tables._one_blas_thread():
+        assert all(lib["num_threads"] == 1 for lib in threadpool_info() if lib["user_api"] == "blas")
+    first = tables._BLAS["controller"]
+    with tables._one_blas_thread():
+        pass
+    assert tables._BLAS["controller"] is first  # nothing imported: the same controller
+    monkeypatch.setitem(sys.modules, "llt_fake_blas_module", types.ModuleType("llt_fake_blas_module"))
+    with tables._one_blas_thread():
+        pass
+    assert tables._BLAS["controller"] is not first
