@@ -20,9 +20,11 @@ def estimator_costs(
     """CPU seconds per sample of each estimator (default: every built-in) over ``samples`` (a
     ``RunResult.samples`` table), built as ``testbed.experiment.run`` builds it; median of ``repeats`` passes.
     ``cpu_s_per_sample`` is the process's CPU time (BLAS helper threads included: what the machine
-    pays), ``thread_cpu_s_per_sample`` the calling thread's."""
+    pays), ``thread_cpu_s_per_sample`` the calling thread's; on one BLAS thread, as the runs and replay
+    run estimators (``estimators.run_estimator``: otherwise idle BLAS threads spinning are counted)."""
     from estimators.nominal import NominalParams
     from estimators.registry import registry, resolve_estimator
+    from estimators.tables import _one_blas_thread
 
     if len(samples) == 0:
         raise BenchError("estimator_costs needs at least one sample")
@@ -35,10 +37,11 @@ def estimator_costs(
         per, per_thread = [], []
         for _ in range(repeats):
             est.reset()
-            clk = Clock()
-            for rec in records:
-                est.step(rec)
-            cpu, _wall = clk.stop()
+            with _one_blas_thread():  # as every run and replay runs them (estimators.run_estimator)
+                clk = Clock()
+                for rec in records:
+                    est.step(rec)
+                cpu, _wall = clk.stop()
             per.append(clk.process / len(records))
             per_thread.append(cpu / len(records))
         out[name] = {
