@@ -135,54 +135,73 @@ def extrapolate_paper(
     """The paper campaign's wall time with 2 workers, and its replay time on 2 workers: EXTRAPOLATED,
     not run (``llt-testbed bench --campaign campaigns/paper.toml`` runs it).
 
-    - Per paper run: the small campaign's per-run cost outside ``execute_run`` (its 1-worker wall /
-      runs minus its tasks' mean ``wall_time_s``: process spawn, imports, pool, bookkeeping), plus the
-      real-time run's measured campaign task (``realtime["run_wall_s"]``: ``execute_run`` of a double
-      lane change, in a worker) per second of physics (settling + recorded) times that run's physics
-      seconds (``paper["physics_s_total"]``: the runs' lengths differ). Every run is taken at full
-      length (a rollover ends a run early: on the slow side).
-    - 2 workers: ``total / (2 × efficiency) + report``, the efficiency being the small campaign's
-      (whose fixed costs weigh more than the paper's: on the slow side), the report timed on the small
-      campaign (the paper's draws the same figures, from more rows).
-    - Replay: the measured replay time of the real-time run's log per recorded second, times the
-      paper runs' recorded seconds, over 2 workers at the same efficiency (``replay --workers``).
+    - Its tasks: the real-time run's measured simulation and log (``sim_wall_s + log_wall_s`` of a
+      double lane change in a worker of its own) per second of physics (settling + recorded), times the
+      paper runs' physics seconds (``paper["physics_s_total"]``: their lengths differ), plus per run
+      the median time a small-campaign task spends beyond its simulation (estimators, CSV, JSON; the
+      median leaves out the imports of a worker's first task). Every run is taken at full length (a
+      rollover ends a run early: on the slow side).
+    - The rest, from the small campaign's 1- and 2-worker passes: the time outside its tasks (workers'
+      start and imports, the pool, bookkeeping, the tail: ``wall − Σ tasks / workers``), taken once,
+      not per run (4 runs cannot tell the two apart; the start dominates them), and the slow-down of a
+      task when two share the machine (``contention``: mean task time with 2 workers over with 1).
+    - 2 workers: ``outside(2) + Σ tasks × contention / 2 + report``; 1 worker: ``outside(1) + Σ tasks +
+      report``, the report timed on the small campaign (the paper's draws the same figures, from more
+      rows).
+    - Replay: the measured replay time of the real-time run's log per recorded second, times the paper
+      runs' recorded seconds, halved on 2 workers (``replay --workers``), plus the small campaign's
+      2-worker start.
 
     ``paper_wall_2w_from_cpu_s`` is the same with the paper task's CPU time in place of its wall time
     (on a machine shared with other work, wall time also counts the waits for a core).
     """
-    n = camp["runs"]
     runs = paper["runs"]
-    w1 = camp["w1"]
-    exec_mean = statistics.fmean(w1["run_wall_s"]) if w1["run_wall_s"] else w1["wall_s"] / n
-    fixed = max(w1["wall_s"] / n - exec_mean, 0.0)
+    w1, w2 = camp["w1"], camp["w2"]
+    n = camp["runs"]
+
+    def tasks(w: dict[str, Any]) -> list[float]:
+        return list(w["run_wall_s"]) if w.get("run_wall_s") else [w["wall_s"] / n]
+
+    outside1 = max(w1["wall_s"] - sum(tasks(w1)), 0.0)
+    outside2 = max(w2["wall_s"] - sum(tasks(w2)) / 2.0, 0.0)
+    contention = max(statistics.fmean(tasks(w2)) / statistics.fmean(tasks(w1)), 1.0) if w2.get("run_wall_s") else 1.0
     rc = realtime["config"]
     rt_physics = rc["settle_s"] + rc["duration_s"]
     physics_total = paper.get("physics_s_total", runs * (paper["settle_s"] + paper["duration_s"]))
     recorded_total = paper.get("recorded_s_total", runs * paper["duration_s"])
-    task_total = realtime["run_wall_s"] / rt_physics * physics_total
-    eff = camp["efficiency"]
+    # per physics second: the real-time run's simulate and log (both grow with the run); per run: what a
+    # small campaign task spends beyond its simulation (estimators, CSV, JSON, checks), its median (the
+    # first task of a worker also pays the imports, once)
+    per_physics_s = (realtime["sim_wall_s"] + realtime.get("log_wall_s", 0.0)) / rt_physics
+    beyond = [rw - sc for rw, sc in zip(w1.get("run_wall_s") or [], w1.get("sim_cpu_s") or []) if sc is not None]
+    per_run_extra = max(statistics.median(beyond), 0.0) if beyond else 0.0
+    task_total = per_physics_s * physics_total + runs * per_run_extra
     replay_1p = replay_long["wall_s"] / replay_long["logs"] / rc["duration_s"] * recorded_total
     extra = {}
-    if "run_cpu_s" in realtime:  # the same with the task at its CPU time: what an unloaded machine gives
-        cpu_total = realtime["run_cpu_s"] / rt_physics * physics_total
+    if "sim_cpu_s" in realtime:  # the same with the task at its CPU time: what an unloaded machine gives
+        cpu_total = (realtime["sim_cpu_s"] + realtime.get("log_cpu_s", 0.0)) / rt_physics * physics_total
+        cpu_total += runs * per_run_extra
         extra = {
-            "paper_run_from_cpu_s": fixed + cpu_total / runs,
-            "paper_wall_2w_from_cpu_s": (runs * fixed + cpu_total) / (2.0 * eff) + camp["report_s"],
+            "paper_run_from_cpu_s": cpu_total / runs,
+            "paper_wall_2w_from_cpu_s": outside2 + cpu_total * contention / 2.0 + camp["report_s"],
         }
     return {
         **extra,
-        "per_run_outside_task_s": fixed,
-        "small_task_mean_s": exec_mean,
+        "outside_tasks_1w_s": outside1,
+        "outside_tasks_2w_s": outside2,
+        "contention": contention,
+        "per_physics_s": per_physics_s,
+        "per_run_extra_s": per_run_extra,
         "paper_task_s": task_total / runs,
         "physics_scale": physics_total / runs / rt_physics,
-        "paper_run_s": fixed + task_total / runs,
-        "efficiency": eff,
+        "paper_run_s": task_total / runs,
+        "efficiency": camp["efficiency"],
         "report_s": camp["report_s"],
-        "paper_wall_2w_s": (runs * fixed + task_total) / (2.0 * eff) + camp["report_s"],
-        "paper_wall_1w_s": runs * fixed + task_total + camp["report_s"],
+        "paper_wall_2w_s": outside2 + task_total * contention / 2.0 + camp["report_s"],
+        "paper_wall_1w_s": outside1 + task_total + camp["report_s"],
         "paper_replay_run_s": replay_1p / runs,
         "paper_replay_1p_s": replay_1p,
-        "paper_replay_s": replay_1p / (2.0 * eff),
+        "paper_replay_s": outside2 + replay_1p / 2.0,
         "paper": paper,
     }
 

@@ -233,8 +233,8 @@ def campaign_figures(
             "s",
             TARGET_PAPER_WALL_S,
             "max",
-            note=f"{paper['runs']} x {ex['paper_run_s']:.1f} s per run / (2 x {ex['efficiency']:.2f}) "
-            f"+ {ex['report_s']:.1f} s report",
+            note=f"{ex['outside_tasks_2w_s']:.1f} s start + {paper['runs']} x {ex['paper_run_s']:.2f} s tasks "
+            f"x {ex['contention']:.2f} / 2 + {ex['report_s']:.1f} s report",
         ),
         Figure(
             "paper_campaign_wall_from_cpu_s",
@@ -264,7 +264,8 @@ def campaign_figures(
             "s",
             TARGET_PAPER_REPLAY_S,
             "max",
-            note=f"{paper['runs']} logs, {ex['paper_replay_1p_s']:.1f} s in one process / (2 x {ex['efficiency']:.2f})",
+            note=f"{paper['runs']} logs: {ex['outside_tasks_2w_s']:.1f} s start + {ex['paper_replay_1p_s']:.1f} s "
+            "in one process / 2",
         ),
         Figure(
             "worker_peak_rss_mb",

@@ -115,22 +115,31 @@ def test_details_behind_the_figures(quick_bench):
 
 
 def test_extrapolation_arithmetic():
-    # 2 small runs took 10 s on 1 worker, 4 s of it inside each task: 1 s per run outside the task;
-    # a 17 s (2 + 15) task took 20 s; efficiency 0.5; report 3 s. The paper's 88 runs: 1760 physics
-    # seconds in all (runs of different lengths), 1584 recorded.
-    camp = {"runs": 2, "w1": {"wall_s": 10.0, "run_wall_s": [4.0, 4.0]}, "efficiency": 0.5, "report_s": 3.0}
+    # 2 small runs took 10 s on 1 worker, 4 s of each inside its task: 2 s outside the tasks; on 2 workers
+    # 7 s with tasks of 5 s (contention 1.25): 7 - 10 / 2 = 2 s outside; a 17 s (2 + 15) task took 20 s;
+    # report 3 s. The paper's 88 runs: 1760 physics seconds in all (runs of different lengths), 1584 recorded.
+    camp = {
+        "runs": 2,
+        "w1": {"wall_s": 10.0, "run_wall_s": [4.0, 4.0], "sim_cpu_s": [3.5, 3.5]},
+        "w2": {"wall_s": 7.0, "run_wall_s": [5.0, 5.0]},
+        "efficiency": 10.0 / 14.0,
+        "report_s": 3.0,
+    }
     paper = {"runs": 88, "duration_s": 25.0, "settle_s": 2.0, "physics_s_total": 1760.0, "recorded_s_total": 1584.0}
-    rt = {"run_wall_s": 20.0, "config": {"duration_s": 15.0, "settle_s": 2.0}}
+    # the 17 s task: 18 s simulating and 2 s logging (20 s per 17 physics seconds); 0.5 s per small task beyond
+    rt = {"sim_wall_s": 18.0, "log_wall_s": 2.0, "config": {"duration_s": 15.0, "settle_s": 2.0}}
     ex = extrapolate_paper(camp, rt, {"wall_s": 0.5, "logs": 1}, paper)
-    task_total = 20.0 / 17.0 * 1760.0
-    assert ex["paper_run_s"] == pytest.approx(1.0 + task_total / 88)
-    assert ex["paper_wall_2w_s"] == pytest.approx((88 * 1.0 + task_total) / (2 * 0.5) + 3.0)
+    task_total = 20.0 / 17.0 * 1760.0 + 88 * 0.5
+    assert ex["contention"] == pytest.approx(1.25)
+    assert ex["paper_run_s"] == pytest.approx(task_total / 88)
+    assert ex["paper_wall_1w_s"] == pytest.approx(2.0 + task_total + 3.0)
+    assert ex["paper_wall_2w_s"] == pytest.approx(2.0 + task_total * 1.25 / 2 + 3.0)
     assert ex["paper_replay_1p_s"] == pytest.approx(0.5 / 15.0 * 1584.0)
-    assert ex["paper_replay_s"] == pytest.approx(0.5 / 15.0 * 1584.0 / (2 * 0.5))
+    assert ex["paper_replay_s"] == pytest.approx(2.0 + 0.5 / 15.0 * 1584.0 / 2)
     # a shorter real-time run (8.5 s of physics instead of 17) gives the same per-second cost
-    rt_half = {"run_wall_s": 10.0, "config": {"duration_s": 6.5, "settle_s": 2.0}}
+    rt_half = {"sim_wall_s": 9.0, "log_wall_s": 1.0, "config": {"duration_s": 6.5, "settle_s": 2.0}}
     ex = extrapolate_paper(camp, rt_half, {"wall_s": 0.5 * 6.5 / 15.0, "logs": 1}, paper)
-    assert ex["paper_run_s"] == pytest.approx(1.0 + task_total / 88)
+    assert ex["paper_run_s"] == pytest.approx(task_total / 88)
     assert ex["paper_replay_1p_s"] == pytest.approx(0.5 / 15.0 * 1584.0)
 
 
