@@ -5,7 +5,11 @@
  * Bullet's centre of pressure, the carrier slips, the combined-slip forces, the spin torques and their
  * housing reactions, the axles' roll springs); ``snapshot_kernel`` is ``testbed.sim.state.snapshot``
  * (the buffer of every array field of a ``SimState`` and its scalar fields by ``SC_*``). The constant
- * arrays come from ``testbed.sim.kernel_arrays.pack_wheels`` / ``pack_snapshot``.
+ * arrays come from ``testbed.sim.kernel_arrays.pack_wheels`` / ``pack_snapshot``. ``wheel_step`` binds
+ * ``wheel_kernel``'s constants (checked once) and PyBullet's ``applyExternalForce`` / ``applyExternalTorque``
+ * into a ``WheelStep`` whose ``step`` runs the same maths and then makes the calls
+ * ``Simulator._forces_compiled`` made in Python (same arguments to the bit, same order, built here:
+ * ~8 us of Python glue less per step), returning the torques and F_z, F_x, F_y as lists of floats.
  *
  * Why C: numba cost ~130 MiB per process (peak RSS after import and a first step: 206 MiB with numba,
  * 77 MiB without) and ~0.7 s of start-up (8 s with a cold cache), and its unboxing of PyBullet's nested
@@ -363,71 +367,49 @@ PyDoc_STRVAR(wheel_kernel_doc,
 
 enum { W_FZB, W_MX, W_MY, W_SPH, W_NSPH, W_RE, W_FR, W_KC, W_DRV, W_ROW, W_RK, W_RC, W_OUT, W_TQ, W_RCT, W_NB };
 
-static PyObject *wheel_kernel(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+/* the constants and output buffers of wheel_kernel (the arrays of kernel_arrays.pack_wheels), checked */
+typedef struct {
+    Py_ssize_t n, na, m;
+    const double *sph, *r_e_a, *f_r_a, *kca, *roll_k, *roll_c;
+    const int64_t *n_sph, *row_a;
+    const unsigned char *driven;
+    double *out, *torques, *react;
+} WConsts;
+
+/* steps 2-6 for every wheel on checked constants (wheel_kernel's and WheelStep.step's maths); the sum of
+ * the state values read in *chk_out; -1 with an exception on a bad ls / js */
+static int wheel_compute(const WConsts *K, PyObject *ls, PyObject *js, int spring, int tyre_on, const double *fz_b,
+                         const double *mxa, const double *mya, double dt, double q_drive, double spin_smooth,
+                         double tam, double *chk_out)
 {
-    (void)mod;
-    if (nargs != 23) {
-        PyErr_Format(PyExc_TypeError, "wheel_kernel takes 23 positional arguments, got %zd", nargs);
-        return NULL;
-    }
-    Py_buffer B[W_NB];
-    memset(B, 0, sizeof B);
-    PyObject *res = NULL;
+    const Py_ssize_t n = K->n, na = K->na, m = K->m;
+    const double *sph = K->sph, *r_e_a = K->r_e_a, *f_r_a = K->f_r_a, *kca = K->kca;
+    const double *roll_k = K->roll_k, *roll_c = K->roll_c;
+    const int64_t *n_sph = K->n_sph, *row_a = K->row_a;
+    const unsigned char *driven = K->driven;
+    double *out = K->out, *torques = K->torques, *react = K->react;
     double *mem = NULL;
-    int spring, tyre_on;
-    double dt, q_drive, spin_smooth, tam;
-    if (arg_bool(args[2], "spring", &spring) < 0 || arg_bool(args[3], "tyre_on", &tyre_on) < 0 ||
-        arg_double(args[7], "dt", &dt) < 0 || arg_double(args[8], "q_drive", &q_drive) < 0 ||
-        arg_double(args[9], "spin_smooth", &spin_smooth) < 0 || arg_double(args[10], "tan_alpha_max", &tam) < 0)
-        return NULL;
-    /* sizes from r_e_a (n wheels) and roll_k (na axles) */
-    if (get_array(args[13], "r_e_a", K_F64, 0, 1, -1, -1, -1, &B[W_RE]) < 0) goto done;
-    if (get_array(args[18], "roll_k", K_F64, 0, 1, -1, -1, -1, &B[W_RK]) < 0) goto done;
-    const Py_ssize_t n = B[W_RE].shape[0], na = B[W_RK].shape[0];
-    if (get_array(args[4], "fz_b", K_F64, 0, 1, n, -1, -1, &B[W_FZB]) < 0 ||
-        get_array(args[5], "mx", K_F64, 0, 1, n, -1, -1, &B[W_MX]) < 0 ||
-        get_array(args[6], "my", K_F64, 0, 1, n, -1, -1, &B[W_MY]) < 0 ||
-        get_array(args[11], "sph", K_F64, 0, 3, n, -1, 4, &B[W_SPH]) < 0 ||
-        get_array(args[12], "n_sph", K_I64, 0, 1, n, -1, -1, &B[W_NSPH]) < 0 ||
-        get_array(args[14], "f_r_a", K_F64, 0, 1, n, -1, -1, &B[W_FR]) < 0 ||
-        get_array(args[15], "kc", K_F64, 0, 2, n, 16, -1, &B[W_KC]) < 0 ||
-        get_array(args[16], "driven", K_BOOL, 0, 1, n, -1, -1, &B[W_DRV]) < 0 ||
-        get_array(args[17], "row_a", K_I64, 0, 1, n, -1, -1, &B[W_ROW]) < 0 ||
-        get_array(args[19], "roll_c", K_F64, 0, 1, na, -1, -1, &B[W_RC]) < 0 ||
-        get_array(args[20], "out", K_F64, 1, 2, OUT_ROWS, n, -1, &B[W_OUT]) < 0 ||
-        get_array(args[21], "torques", K_F64, 1, 1, n + na, -1, -1, &B[W_TQ]) < 0 ||
-        get_array(args[22], "react", K_F64, 1, 2, 3, 3, -1, &B[W_RCT]) < 0)
-        goto done;
-    const Py_ssize_t m = B[W_SPH].shape[1];
-    const double *fz_b = B[W_FZB].buf, *mxa = B[W_MX].buf, *mya = B[W_MY].buf, *sph = B[W_SPH].buf;
-    const double *r_e_a = B[W_RE].buf, *f_r_a = B[W_FR].buf, *kca = B[W_KC].buf;
-    const double *roll_k = B[W_RK].buf, *roll_c = B[W_RC].buf;
-    const int64_t *n_sph = B[W_NSPH].buf, *row_a = B[W_ROW].buf;
-    const unsigned char *driven = B[W_DRV].buf;
-    double *out = B[W_OUT].buf, *torques = B[W_TQ].buf, *react = B[W_RCT].buf;
-    if (index_range(n_sph, n, 0, m + 1, "n_sph") < 0 || index_range(row_a, n, 0, 3, "row_a") < 0) goto done;
     /* the PyBullet tuples, read once */
-    PyObject *ls = args[0], *js = args[1];
     Py_ssize_t nls = seq_size(ls, "ls", -1, -1), njs = seq_size(js, "js", -1, -1);
-    if (nls < 0 || njs < 0) goto done;
+    if (nls < 0 || njs < 0) goto fail;
     if (nls != n + 1) {
         too_short("ls", -1, -1, nls, n + 1, 1);
-        goto done;
+        goto fail;
     }
     if (njs != n + na + 1) {
         too_short("js", -1, -1, njs, n + na + 1, 1);
-        goto done;
+        goto fail;
     }
     mem = PyMem_Malloc(sizeof(Link) * (size_t)(n + 1) + sizeof(double) * 2 * (size_t)njs);
     if (mem == NULL) {
         PyErr_NoMemory();
-        goto done;
+        goto fail;
     }
     Link *L = (Link *)mem;
     double *jpos = (double *)(L + n + 1), *jvel = jpos + njs;
     for (Py_ssize_t i = 0; i <= n; i++)
-        if (read_link(seq_get(ls, i), &L[i], 1, "ls", i) < 0) goto done;
-    if (read_joints(js, njs, jpos, jvel, "js") < 0) goto done;
+        if (read_link(seq_get(ls, i), &L[i], 1, "ls", i) < 0) goto fail;
+    if (read_joints(js, njs, jpos, jvel, "js") < 0) goto fail;
 
     /* the computation (Simulator._wheel_forces and testbed.sim.kernel, line by line) */
     const Link *tl = &L[n];
@@ -575,11 +557,360 @@ static PyObject *wheel_kernel(PyObject *mod, PyObject *const *args, Py_ssize_t n
 #undef OUT
     /* 6. roll springs: -K phi - C phi' (testbed.vehicle.suspension.roll_spring_torque_nm) */
     for (Py_ssize_t a = 0; a < na; a++) torques[n + a] = -roll_k[a] * jpos[n + a] - roll_c[a] * jvel[n + a];
+    *chk_out = chk;
+    PyMem_Free(mem);
+    return 0;
+fail:
+    PyMem_Free(mem);
+    return -1;
+}
+
+/* the WConsts of checked buffers B[W_SPH .. W_RCT] */
+static WConsts consts_of(const Py_buffer *B, Py_ssize_t n, Py_ssize_t na)
+{
+    WConsts K = {n, na, B[W_SPH].shape[1], B[W_SPH].buf, B[W_RE].buf, B[W_FR].buf, B[W_KC].buf, B[W_RK].buf,
+                 B[W_RC].buf, B[W_NSPH].buf, B[W_ROW].buf, B[W_DRV].buf, B[W_OUT].buf, B[W_TQ].buf, B[W_RCT].buf};
+    return K;
+}
+
+static PyObject *wheel_kernel(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 23) {
+        PyErr_Format(PyExc_TypeError, "wheel_kernel takes 23 positional arguments, got %zd", nargs);
+        return NULL;
+    }
+    Py_buffer B[W_NB];
+    memset(B, 0, sizeof B);
+    PyObject *res = NULL;
+    int spring, tyre_on;
+    double dt, q_drive, spin_smooth, tam;
+    if (arg_bool(args[2], "spring", &spring) < 0 || arg_bool(args[3], "tyre_on", &tyre_on) < 0 ||
+        arg_double(args[7], "dt", &dt) < 0 || arg_double(args[8], "q_drive", &q_drive) < 0 ||
+        arg_double(args[9], "spin_smooth", &spin_smooth) < 0 || arg_double(args[10], "tan_alpha_max", &tam) < 0)
+        return NULL;
+    /* sizes from r_e_a (n wheels) and roll_k (na axles) */
+    if (get_array(args[13], "r_e_a", K_F64, 0, 1, -1, -1, -1, &B[W_RE]) < 0) goto done;
+    if (get_array(args[18], "roll_k", K_F64, 0, 1, -1, -1, -1, &B[W_RK]) < 0) goto done;
+    const Py_ssize_t n = B[W_RE].shape[0], na = B[W_RK].shape[0];
+    if (get_array(args[4], "fz_b", K_F64, 0, 1, n, -1, -1, &B[W_FZB]) < 0 ||
+        get_array(args[5], "mx", K_F64, 0, 1, n, -1, -1, &B[W_MX]) < 0 ||
+        get_array(args[6], "my", K_F64, 0, 1, n, -1, -1, &B[W_MY]) < 0 ||
+        get_array(args[11], "sph", K_F64, 0, 3, n, -1, 4, &B[W_SPH]) < 0 ||
+        get_array(args[12], "n_sph", K_I64, 0, 1, n, -1, -1, &B[W_NSPH]) < 0 ||
+        get_array(args[14], "f_r_a", K_F64, 0, 1, n, -1, -1, &B[W_FR]) < 0 ||
+        get_array(args[15], "kc", K_F64, 0, 2, n, 16, -1, &B[W_KC]) < 0 ||
+        get_array(args[16], "driven", K_BOOL, 0, 1, n, -1, -1, &B[W_DRV]) < 0 ||
+        get_array(args[17], "row_a", K_I64, 0, 1, n, -1, -1, &B[W_ROW]) < 0 ||
+        get_array(args[19], "roll_c", K_F64, 0, 1, na, -1, -1, &B[W_RC]) < 0 ||
+        get_array(args[20], "out", K_F64, 1, 2, OUT_ROWS, n, -1, &B[W_OUT]) < 0 ||
+        get_array(args[21], "torques", K_F64, 1, 1, n + na, -1, -1, &B[W_TQ]) < 0 ||
+        get_array(args[22], "react", K_F64, 1, 2, 3, 3, -1, &B[W_RCT]) < 0)
+        goto done;
+    const WConsts K = consts_of(B, n, na);
+    if (index_range(K.n_sph, n, 0, K.m + 1, "n_sph") < 0 || index_range(K.row_a, n, 0, 3, "row_a") < 0) goto done;
+    double chk;
+    if (wheel_compute(&K, args[0], args[1], spring, tyre_on, B[W_FZB].buf, B[W_MX].buf, B[W_MY].buf, dt, q_drive,
+                      spin_smooth, tam, &chk) < 0)
+        goto done;
     res = PyFloat_FromDouble(chk);
 done:
-    PyMem_Free(mem);
     release_all(B, W_NB);
     return res;
+}
+
+/* ---------------------------------------------------------------------------------------------- */
+/* WheelStep: wheel_kernel with its constants bound once, and the PyBullet calls of steps 4-5 made here */
+
+/* the constant arguments of wheel_step (after the 12 arrays of wheel_kernel's args[11..22]) */
+enum { WS_SPRING = 12, WS_DT, WS_SMOOTH, WS_TAM, WS_FORCE, WS_TORQUE, WS_BODY, WS_WLINKS, WS_RLINKS, WS_WORLD,
+       WS_CLIENT, WS_NARGS };
+
+typedef struct {
+    PyObject_HEAD
+    WConsts K;
+    Py_buffer B[W_NB]; /* held for the object's life (B[W_FZB .. W_MY] unused) */
+    int spring;
+    double dt, spin_smooth, tam;
+    PyObject *apply_force, *apply_torque, *body, *world, *client;
+    PyObject *wheel_links, *reaction_links; /* tuples of ints: n, 3 */
+    double *scratch;                        /* the contact sums, 3 n */
+} WheelStep;
+
+static void WheelStep_dealloc(WheelStep *self)
+{
+    release_all(self->B, W_NB);
+    Py_XDECREF(self->apply_force);
+    Py_XDECREF(self->apply_torque);
+    Py_XDECREF(self->body);
+    Py_XDECREF(self->world);
+    Py_XDECREF(self->client);
+    Py_XDECREF(self->wheel_links);
+    Py_XDECREF(self->reaction_links);
+    PyMem_Free(self->scratch);
+    PyObject_Free(self);
+}
+
+/* an int (a Python int, not a bool-like or float) */
+static int arg_int(PyObject *o, const char *name)
+{
+    if (!PyLong_Check(o)) {
+        PyErr_Format(PyExc_TypeError, "%s must be an int, got %.100s", name, Py_TYPE(o)->tp_name);
+        return -1;
+    }
+    return 0;
+}
+
+/* a tuple of exactly n ints (a new tuple, from a tuple or list) or NULL with an exception */
+static PyObject *int_tuple(PyObject *s, Py_ssize_t n, const char *name)
+{
+    Py_ssize_t len = seq_size(s, name, -1, -1);
+    if (len < 0) return NULL;
+    if (len != n) {
+        too_short(name, -1, -1, len, n, 1);
+        return NULL;
+    }
+    for (Py_ssize_t k = 0; k < n; k++) {
+        PyObject *o = seq_get(s, k);
+        if (!PyLong_Check(o)) {
+            PyErr_Format(PyExc_TypeError, "%s[%zd] must be an int, got %.100s", name, k, Py_TYPE(o)->tp_name);
+            return NULL;
+        }
+    }
+    return PyTuple_Check(s) ? Py_NewRef(s) : PyList_AsTuple(s);
+}
+
+/* n doubles as a new list of floats */
+static PyObject *float_list(const double *x, Py_ssize_t n)
+{
+    PyObject *l = PyList_New(n);
+    if (l == NULL) return NULL;
+    for (Py_ssize_t k = 0; k < n; k++) {
+        PyObject *f = PyFloat_FromDouble(x[k]);
+        if (f == NULL) {
+            Py_DECREF(l);
+            return NULL;
+        }
+        PyList_SET_ITEM(l, k, f);
+    }
+    return l;
+}
+
+/* (x[0], x[1], x[2]) as a new tuple of floats */
+static PyObject *tuple3(const double *x)
+{
+    PyObject *t = PyTuple_New(3);
+    if (t == NULL) return NULL;
+    for (int k = 0; k < 3; k++) {
+        PyObject *f = PyFloat_FromDouble(x[k]);
+        if (f == NULL) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, k, f);
+    }
+    return t;
+}
+
+/* fn(body, link, (a, b, c), [(d, e, f),] world, client); 0, or -1 with fn's exception */
+static int call_bullet(PyObject *fn, PyObject *body, PyObject *link, const double *v, const double *pt,
+                       PyObject *world, PyObject *client)
+{
+    PyObject *vt = tuple3(v);
+    PyObject *pp = (vt != NULL && pt != NULL) ? tuple3(pt) : NULL;
+    if (vt == NULL || (pt != NULL && pp == NULL)) {
+        Py_XDECREF(vt);
+        return -1;
+    }
+    PyObject *r;
+    if (pt != NULL) {
+        PyObject *a[6] = {body, link, vt, pp, world, client};
+        r = PyObject_Vectorcall(fn, a, 6, NULL);
+    }
+    else {
+        PyObject *a[5] = {body, link, vt, world, client};
+        r = PyObject_Vectorcall(fn, a, 5, NULL);
+    }
+    Py_DECREF(vt);
+    Py_XDECREF(pp);
+    if (r == NULL) return -1;
+    Py_DECREF(r);
+    return 0;
+}
+
+PyDoc_STRVAR(WheelStep_step_doc,
+"step(ls, js, tyre_on, q_drive, fz_b, mx, my) -> (chk, torques, fz, fx, fy)\n\n"
+"wheel_kernel on the bound constants (``fz_b``, ``mx``, ``my``: None with the spring contact, else tuples or lists\n"
+"of n floats), then, if ``chk`` is finite and ``tyre_on``: apply_force(body, link, (F_x, F_y, F_z), (x, y, 0.0),\n"
+"world, client) for every wheel in contact, in wheel order, and apply_torque(body, link, (T_x, T_y, T_z), world,\n"
+"client) for the 3 reaction links (Simulator._forces_compiled's calls). Returns the sum of the state values\n"
+"read, the torques (n + na floats: a new list) and new lists of F_z, F_x, F_y per wheel. An exception from\n"
+"apply_force or apply_torque propagates (the calls after it are not made).");
+
+static PyObject *WheelStep_step(WheelStep *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 7) {
+        PyErr_Format(PyExc_TypeError, "step takes 7 positional arguments, got %zd", nargs);
+        return NULL;
+    }
+    const WConsts *K = &self->K;
+    const Py_ssize_t n = K->n;
+    int tyre_on;
+    double q_drive;
+    if (arg_bool(args[2], "tyre_on", &tyre_on) < 0 || arg_double(args[3], "q_drive", &q_drive) < 0) return NULL;
+    double *fz_b = self->scratch, *mxa = fz_b + n, *mya = mxa + n;
+    static const char *const cnames[3] = {"fz_b", "mx", "my"};
+    for (int k = 0; k < 3; k++) {
+        PyObject *o = args[4 + k];
+        if (self->spring) {
+            if (o != Py_None) {
+                PyErr_Format(PyExc_TypeError, "%s must be None with the spring contact, got %.100s", cnames[k],
+                             Py_TYPE(o)->tp_name);
+                return NULL;
+            }
+        }
+        else if (read_vec(o, n, fz_b + k * n, cnames[k], -1, -1) < 0)
+            return NULL;
+    }
+    double chk;
+    if (wheel_compute(K, args[0], args[1], self->spring, tyre_on, fz_b, mxa, mya, self->dt, q_drive,
+                      self->spin_smooth, self->tam, &chk) < 0)
+        return NULL;
+    const double *out = K->out;
+    PyObject *tq = float_list(K->torques, n + K->na);
+    PyObject *fz = tq ? float_list(out + OUT_FZ * n, n) : NULL;
+    PyObject *fx = fz ? float_list(out + OUT_FX * n, n) : NULL;
+    PyObject *fy = fx ? float_list(out + OUT_FY * n, n) : NULL;
+    if (fy == NULL) goto fail;
+    if (tyre_on && isfinite(chk)) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (out[OUT_APPLY * n + i] == 0.0) continue;
+            const double v[3] = {out[OUT_FX_W * n + i], out[OUT_FY_W * n + i], out[OUT_FZ_W * n + i]};
+            const double pt[3] = {out[OUT_CX * n + i], out[OUT_CY * n + i], 0.0};
+            if (call_bullet(self->apply_force, self->body, PyTuple_GET_ITEM(self->wheel_links, i), v, pt, self->world,
+                            self->client) < 0)
+                goto fail;
+        }
+        for (int r = 0; r < 3; r++) {
+            double t3[3] = {K->react[3 * r], K->react[3 * r + 1], K->react[3 * r + 2]};
+            if (call_bullet(self->apply_torque, self->body, PyTuple_GET_ITEM(self->reaction_links, r), t3, NULL,
+                            self->world, self->client) < 0)
+                goto fail;
+        }
+    }
+    PyObject *c = PyFloat_FromDouble(chk);
+    if (c == NULL) goto fail;
+    PyObject *res = PyTuple_New(5);
+    if (res == NULL) {
+        Py_DECREF(c);
+        goto fail;
+    }
+    PyTuple_SET_ITEM(res, 0, c);
+    PyTuple_SET_ITEM(res, 1, tq);
+    PyTuple_SET_ITEM(res, 2, fz);
+    PyTuple_SET_ITEM(res, 3, fx);
+    PyTuple_SET_ITEM(res, 4, fy);
+    return res;
+fail:
+    Py_XDECREF(tq);
+    Py_XDECREF(fz);
+    Py_XDECREF(fx);
+    Py_XDECREF(fy);
+    return NULL;
+}
+
+static PyMethodDef WheelStep_methods[] = {
+    {"step", (PyCFunction)(void (*)(void))WheelStep_step, METH_FASTCALL, WheelStep_step_doc},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyTypeObject WheelStepType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "testbed.sim._kernels.WheelStep",
+    .tp_basicsize = sizeof(WheelStep),
+    .tp_dealloc = (destructor)WheelStep_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "wheel_kernel with its constants bound (made by wheel_step); its step() also makes the PyBullet calls.",
+    .tp_methods = WheelStep_methods,
+};
+
+PyDoc_STRVAR(wheel_step_doc,
+"wheel_step(sph, n_sph, r_e_a, f_r_a, kc, driven, row_a, roll_k, roll_c, out, torques, react, spring, dt,\n"
+"           spin_smooth, tan_alpha_max, apply_force, apply_torque, body, wheel_links, reaction_links,\n"
+"           world_frame, client) -> WheelStep\n\n"
+"wheel_kernel's constant arguments (the same checks; the arrays are held, not copied: ``out``, ``torques``,\n"
+"``react`` are written by every step()), with the PyBullet functions ``apply_force`` (applyExternalForce) and\n"
+"``apply_torque`` (applyExternalTorque, both callables) and their int arguments: ``body``, ``wheel_links`` (n ints),\n"
+"``reaction_links`` (3 ints, by reaction row), ``world_frame``, ``client``.");
+
+static PyObject *wheel_step(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != WS_NARGS) {
+        PyErr_Format(PyExc_TypeError, "wheel_step takes %d positional arguments, got %zd", (int)WS_NARGS, nargs);
+        return NULL;
+    }
+    int spring;
+    double dt, spin_smooth, tam;
+    if (arg_bool(args[WS_SPRING], "spring", &spring) < 0 || arg_double(args[WS_DT], "dt", &dt) < 0 ||
+        arg_double(args[WS_SMOOTH], "spin_smooth", &spin_smooth) < 0 ||
+        arg_double(args[WS_TAM], "tan_alpha_max", &tam) < 0)
+        return NULL;
+    if (!PyCallable_Check(args[WS_FORCE]) || !PyCallable_Check(args[WS_TORQUE])) {
+        PyErr_Format(PyExc_TypeError, "%s must be callable", PyCallable_Check(args[WS_FORCE]) ? "apply_torque" : "apply_force");
+        return NULL;
+    }
+    if (arg_int(args[WS_BODY], "body") < 0 || arg_int(args[WS_WORLD], "world_frame") < 0 ||
+        arg_int(args[WS_CLIENT], "client") < 0)
+        return NULL;
+    WheelStep *self = PyObject_New(WheelStep, &WheelStepType);
+    if (self == NULL) return NULL;
+    memset(self->B, 0, sizeof self->B);
+    self->apply_force = self->apply_torque = self->body = self->world = self->client = NULL;
+    self->wheel_links = self->reaction_links = NULL;
+    self->scratch = NULL;
+    Py_buffer *B = self->B;
+    /* args[0..11] = wheel_kernel's args[11..22] */
+    if (get_array(args[2], "r_e_a", K_F64, 0, 1, -1, -1, -1, &B[W_RE]) < 0 ||
+        get_array(args[7], "roll_k", K_F64, 0, 1, -1, -1, -1, &B[W_RK]) < 0)
+        goto fail;
+    const Py_ssize_t n = B[W_RE].shape[0], na = B[W_RK].shape[0];
+    if (get_array(args[0], "sph", K_F64, 0, 3, n, -1, 4, &B[W_SPH]) < 0 ||
+        get_array(args[1], "n_sph", K_I64, 0, 1, n, -1, -1, &B[W_NSPH]) < 0 ||
+        get_array(args[3], "f_r_a", K_F64, 0, 1, n, -1, -1, &B[W_FR]) < 0 ||
+        get_array(args[4], "kc", K_F64, 0, 2, n, 16, -1, &B[W_KC]) < 0 ||
+        get_array(args[5], "driven", K_BOOL, 0, 1, n, -1, -1, &B[W_DRV]) < 0 ||
+        get_array(args[6], "row_a", K_I64, 0, 1, n, -1, -1, &B[W_ROW]) < 0 ||
+        get_array(args[8], "roll_c", K_F64, 0, 1, na, -1, -1, &B[W_RC]) < 0 ||
+        get_array(args[9], "out", K_F64, 1, 2, OUT_ROWS, n, -1, &B[W_OUT]) < 0 ||
+        get_array(args[10], "torques", K_F64, 1, 1, n + na, -1, -1, &B[W_TQ]) < 0 ||
+        get_array(args[11], "react", K_F64, 1, 2, 3, 3, -1, &B[W_RCT]) < 0)
+        goto fail;
+    self->K = consts_of(B, n, na);
+    if (index_range(self->K.n_sph, n, 0, self->K.m + 1, "n_sph") < 0 ||
+        index_range(self->K.row_a, n, 0, 3, "row_a") < 0)
+        goto fail;
+    self->wheel_links = int_tuple(args[WS_WLINKS], n, "wheel_links");
+    if (self->wheel_links == NULL) goto fail;
+    self->reaction_links = int_tuple(args[WS_RLINKS], 3, "reaction_links");
+    if (self->reaction_links == NULL) goto fail;
+    self->scratch = PyMem_Malloc(sizeof(double) * (size_t)(3 * (n > 0 ? n : 1)));
+    if (self->scratch == NULL) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    self->spring = spring;
+    self->dt = dt;
+    self->spin_smooth = spin_smooth;
+    self->tam = tam;
+    self->apply_force = Py_NewRef(args[WS_FORCE]);
+    self->apply_torque = Py_NewRef(args[WS_TORQUE]);
+    self->body = Py_NewRef(args[WS_BODY]);
+    self->world = Py_NewRef(args[WS_WORLD]);
+    self->client = Py_NewRef(args[WS_CLIENT]);
+    return (PyObject *)self;
+fail:
+    Py_DECREF(self);
+    return NULL;
 }
 
 /* ---------------------------------------------------------------------------------------------- */
@@ -912,6 +1243,7 @@ static PyObject *py_hypot_py(PyObject *mod, PyObject *const *args, Py_ssize_t na
 
 static PyMethodDef methods[] = {
     {"wheel_kernel", (PyCFunction)(void (*)(void))wheel_kernel, METH_FASTCALL, wheel_kernel_doc},
+    {"wheel_step", (PyCFunction)(void (*)(void))wheel_step, METH_FASTCALL, wheel_step_doc},
     {"snapshot_kernel", (PyCFunction)(void (*)(void))snapshot_kernel, METH_FASTCALL, snapshot_kernel_doc},
     {"py_hypot", (PyCFunction)(void (*)(void))py_hypot_py, METH_FASTCALL, py_hypot_doc},
     {NULL, NULL, 0, NULL},
@@ -919,7 +1251,7 @@ static PyMethodDef methods[] = {
 
 PyDoc_STRVAR(module_doc,
 "The simulator's per-step kernels in C: ``wheel_kernel`` (steps 2-6 of ``Simulator.step`` for every\n"
-"wheel) and ``snapshot_kernel`` (``testbed.sim.state.snapshot``), on the constant arrays of\n"
+"wheel; ``wheel_step`` binds its constants and the PyBullet calls of steps 4-5 into a ``WheelStep``) and ``snapshot_kernel`` (``testbed.sim.state.snapshot``), on the constant arrays of\n"
 "``testbed.sim.kernel_arrays``.\n"
 "\n"
 "Why C: measured against the numba build it replaced, ~130 MiB and 0.7-8 s of start-up less, and PyBullet's result\n"
@@ -942,8 +1274,13 @@ PyMODINIT_FUNC PyInit__kernels(void)
     np_empty = PyObject_GetAttrString(np, "empty");
     Py_DECREF(np);
     if (np_empty == NULL) return NULL;
+    if (PyType_Ready(&WheelStepType) < 0) return NULL;
     PyObject *m = PyModule_Create(&moddef);
     if (m == NULL) return NULL;
+    if (PyModule_AddObjectRef(m, "WheelStep", (PyObject *)&WheelStepType) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
     if (PyModule_AddIntConstant(m, "OUT_ROWS", OUT_ROWS) < 0 || PyModule_AddIntConstant(m, "SC_N", SC_N) < 0) {
         Py_DECREF(m);
         return NULL;

@@ -334,6 +334,33 @@ class Simulator:
         self._k_react = np.zeros((3, 3))
         ka = kernel_arrays
         self._k_fz, self._k_fx, self._k_fy = self._k_out[ka.OUT_FZ], self._k_out[ka.OUT_FX], self._k_out[ka.OUT_FY]
+        k = self._kernel_consts
+        # the kernel with its constants bound once, making steps 4-5's PyBullet calls itself
+        self._wheel_step = ck.wheel_step(
+            k["sph"],
+            k["n_sph"],
+            k["r_e_a"],
+            k["f_r_a"],
+            k["kc"],
+            k["driven"],
+            k["row_a"],
+            k["roll_k"],
+            k["roll_c"],
+            self._k_out,
+            self._k_torques,
+            self._k_react,
+            self.contact == "spring",
+            self.dt_s,
+            _SPIN_SIGN_SMOOTHING_RADPS,
+            TAN_ALPHA_MAX,
+            p.applyExternalForce,
+            p.applyExternalTorque,
+            self.body,
+            self._wheel_links,
+            m.reaction_links,
+            p.WORLD_FRAME,
+            self.client,
+        ).step
         self._snap_consts = kernel_arrays.pack_snapshot(m)
         self._n_buf = max(j for _, j in self._state_slices.values())
         self._state_views = [(name, i, j) for name, (i, j) in self._state_slices.items()]
@@ -449,51 +476,19 @@ class Simulator:
     def _forces_compiled(
         self, js: _JointStates, ls: _LinkStates, tl: Sequence[Sequence[float]], prev: Any, drive: float, tyre_on: bool
     ) -> None:
-        """Steps 2-6 by the compiled ``wheel_kernel`` of ``testbed.sim._kernels`` (all wheels in one call)."""
-        spring = self.contact == "spring"
+        """Steps 2-6 by the compiled ``WheelStep.step`` of ``testbed.sim._kernels`` (``wheel_kernel``'s maths for
+        all wheels, then the ``applyExternalForce`` / ``applyExternalTorque`` calls, made from C)."""
         c, b = self.client, self.body
-        if spring:
-            fz_b = mx = my = self._no_contacts
+        q_drive = drive * self._model.drive_share  # open and inter-axle differentials (paper eq. 4)
+        if self.contact == "spring":
+            r = self._wheel_step(ls, js, tyre_on, q_drive, None, None, None)
         else:  # 2. Bullet: the contacts of the last step
-            fz_b, mx, my = (np.array(a) for a in contact_sums(c, b, self.ground, self._slot_of_link, self._n_wheels))
-        k = self._kernel_consts
-        chk = self._wheel_kernel(
-            ls,
-            js,
-            spring,
-            tyre_on,
-            fz_b,
-            mx,
-            my,
-            self.dt_s,
-            drive * self._model.drive_share,  # open and inter-axle differentials (paper eq. 4)
-            _SPIN_SIGN_SMOOTHING_RADPS,
-            TAN_ALPHA_MAX,
-            k["sph"],
-            k["n_sph"],
-            k["r_e_a"],
-            k["f_r_a"],
-            k["kc"],
-            k["driven"],
-            k["row_a"],
-            k["roll_k"],
-            k["roll_c"],
-            self._k_out,
-            self._k_torques,
-            self._k_react,
-        )
-        if not math.isfinite(chk):
+            fz_b, mx, my = contact_sums(c, b, self.ground, self._slot_of_link, self._n_wheels)
+            r = self._wheel_step(ls, js, tyre_on, q_drive, fz_b, mx, my)
+        chk, torques, fz_l, fx_l, fy_l = r
+        if not math.isfinite(chk):  # (nothing was applied)
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
-        fxw, fyw, fzw, cxs, cys, apply, fz_l, fx_l, fy_l = self._k_out.tolist()
         self._fz_last, self._fx_l, self._fy_l = fz_l, fx_l, fy_l
-        torques = self._k_torques.tolist()
-        if tyre_on:
-            world = p.WORLD_FRAME
-            for lk, ok, a, bb, cc, x, y in zip(self._wheel_links, apply, fxw, fyw, fzw, cxs, cys):
-                if ok:
-                    p.applyExternalForce(b, lk, (a, bb, cc), (x, y, 0.0), world, c)
-            for link, t3 in zip(self._model.reaction_links, self._k_react.tolist()):
-                p.applyExternalTorque(b, link, t3, world, c)
         # 6. the fifth-wheel coupling, sent with the spin and roll-spring torques
         torques.append(self._fifth_wheel_torque(js, tl, prev, fz_l))
         if tyre_on:

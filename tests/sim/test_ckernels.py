@@ -390,3 +390,186 @@ def test_snapshot_kernel_rejects_bad_arguments(sim):
     ck.snapshot_kernel(*a)
     b2, s2 = ck.snapshot_kernel(*args)
     assert b2.tobytes() == buf.tobytes() and s2.tobytes() == sc.tobytes()
+
+
+# --- WheelStep: wheel_kernel with its constants bound, making the PyBullet calls itself ---------------------
+
+
+class _Recorder:
+    """A stand-in for applyExternalForce / applyExternalTorque: records (name, args), optionally raises."""
+
+    def __init__(self, calls, name, exc=None):
+        self.calls, self.name, self.exc = calls, name, exc
+
+    def __call__(self, *args, **kw):
+        assert not kw
+        self.calls.append((self.name, args))
+        if self.exc is not None:
+            raise self.exc
+        return None
+
+
+def _wheel_step_args(sim, spring, out, tq, react, force, torque):
+    """The 23 arguments of ``wheel_step``."""
+    k = sim._kernel_consts
+    return [
+        k["sph"], k["n_sph"], k["r_e_a"], k["f_r_a"], k["kc"], k["driven"], k["row_a"], k["roll_k"], k["roll_c"],
+        out, tq, react, spring, DT, SMOOTH, TAN_ALPHA_MAX, force, torque, sim.body, sim._wheel_links,
+        sim._model.reaction_links, p.WORLD_FRAME, sim.client,
+    ]  # fmt: skip
+
+
+def _expected_calls(sim, out, react, tyre_on):
+    """The calls Simulator._forces_compiled made in Python before WheelStep (from wheel_kernel's outputs)."""
+    if not tyre_on:
+        return []
+    b, c, w = sim.body, sim.client, p.WORLD_FRAME
+    fxw, fyw, fzw, cxs, cys, apply = out.tolist()[:6]
+    calls = [
+        ("force", (b, lk, (fxw[i], fyw[i], fzw[i]), (cxs[i], cys[i], 0.0), w, c))
+        for i, lk in enumerate(sim._wheel_links)
+        if apply[i]
+    ]
+    calls += [("torque", (b, lk, tuple(t3), w, c)) for lk, t3 in zip(sim._model.reaction_links, react.tolist())]
+    return calls
+
+
+def _same(a, b):
+    """Equal to the bit (floats by their bytes, through tuples), and of the same types."""
+    if isinstance(a, tuple):
+        return isinstance(b, tuple) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float):
+        return type(b) is float and np.float64(a).tobytes() == np.float64(b).tobytes()
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("tyre_on", [True, False])
+def test_wheel_step_is_wheel_kernel_then_the_pybullet_calls_bit_for_bit(run, tyre_on):
+    """``WheelStep.step``: the outputs of ``wheel_kernel`` bit for bit, the returned lists its rows, and the
+    applyExternalForce / applyExternalTorque calls of the former Python loop (same arguments to the bit, same
+    order), at the states of a run and with one wheel airborne."""
+    sim, states, spring = run
+    n, na = sim._n_wheels, sim._model.n_axles
+    q_drive = 6000.0 * sim._model.drive_share
+    cases = [*states, (states[3][0], *_airborne(states[3][1], states[3][2], 4), *states[3][3:])]
+    for js, ls, fz_b, mx, my in cases:
+        args, out_r, tq_r, react_r = _wheel_args(sim, js, ls, spring, tyre_on, fz_b, mx, my, q_drive)
+        chk_r = ck.wheel_kernel(*args)
+        calls = []
+        out, tq, react = np.full((ka.OUT_ROWS, n), np.nan), np.full(n + na, np.nan), np.full((3, 3), np.nan)
+        ws = ck.wheel_step(
+            *_wheel_step_args(sim, spring, out, tq, react, _Recorder(calls, "force"), _Recorder(calls, "torque"))
+        )
+        contacts = (None, None, None) if spring else (fz_b.tolist(), mx.tolist(), tuple(my.tolist()))
+        chk, torques, fz, fx, fy = ws.step(ls, js, tyre_on, q_drive, *contacts)
+        assert _same(chk, chk_r)
+        assert out.tobytes() == out_r.tobytes() and tq.tobytes() == tq_r.tobytes()
+        assert react.tobytes() == react_r.tobytes()
+        assert _same(tuple(torques), tuple(tq_r.tolist())) and type(torques) is list
+        for got, row in ((fz, ka.OUT_FZ), (fx, ka.OUT_FX), (fy, ka.OUT_FY)):
+            assert type(got) is list and _same(tuple(got), tuple(out_r[row].tolist()))
+        want = _expected_calls(sim, out_r, react_r, tyre_on)
+        assert len(calls) == len(want) and all(_same(a, b) for a, b in zip(calls, want)), (calls, want)
+
+
+def test_wheel_step_with_a_non_finite_state_makes_no_call(sim):
+    js, ls, fz_b, mx, my = _readings(sim)
+    s = ls[2]
+    nan_ls = (*ls[:2], (*s[:LINK_WORLD_POS], (math.nan, 0.0, 0.0), *s[LINK_WORLD_POS + 1 :]), *ls[3:])
+    calls = []
+    out, tq, react = np.zeros((ka.OUT_ROWS, 10)), np.zeros(15), np.zeros((3, 3))
+    ws = ck.wheel_step(*_wheel_step_args(sim, True, out, tq, react, _Recorder(calls, "f"), _Recorder(calls, "t")))
+    chk = ws.step(nan_ls, js, True, 100.0, None, None, None)[0]
+    assert math.isnan(chk) and calls == []
+
+
+def test_wheel_step_propagates_the_pybullet_exceptions(sim):
+    """An exception of apply_force / apply_torque comes out of step as it is (no later call is made);
+    PyBullet's own error (a client that is not connected) too."""
+    js, ls, *_ = _readings(sim)
+    out, tq, react = np.zeros((ka.OUT_ROWS, 10)), np.zeros(15), np.zeros((3, 3))
+    for which in ("force", "torque"):
+        calls = []
+        err = ValueError("from " + which)
+        f = _Recorder(calls, "force", err if which == "force" else None)
+        t = _Recorder(calls, "torque", err if which == "torque" else None)
+        ws = ck.wheel_step(*_wheel_step_args(sim, True, out, tq, react, f, t))
+        with pytest.raises(ValueError, match="from " + which) as e:
+            ws.step(ls, js, True, 100.0, None, None, None)
+        assert e.value is err and calls[-1][0] == which
+        assert sum(name == which for name, _ in calls) == 1  # stopped at the first failing call
+    a = _wheel_step_args(sim, True, out, tq, react, p.applyExternalForce, p.applyExternalTorque)
+    a[-1] = sim.client + 1000  # not connected
+    with pytest.raises(p.error):
+        ck.wheel_step(*a).step(ls, js, True, 100.0, None, None, None)
+    a[-1] = sim.client
+    a[-5] = "body"  # the int arguments are checked when bound
+    with pytest.raises(TypeError, match="body"):
+        ck.wheel_step(*a)
+
+
+def test_wheel_step_rejects_bad_arguments(sim):
+    js, ls, fz_b, mx, my = _readings(sim)
+    out, tq, react = np.zeros((ka.OUT_ROWS, 10)), np.zeros(15), np.zeros((3, 3))
+    good = _wheel_step_args(sim, True, out, tq, react, p.applyExternalForce, p.applyExternalTorque)
+    sph, kc = good[0], good[4]
+    ro = out.copy()
+    ro.setflags(write=False)
+    cases = [
+        (0, np.ascontiguousarray(sph[:, :, :3]), ValueError),
+        (1, np.full(10, -1, dtype=np.int64), ValueError),
+        (1, np.ones(10), TypeError),
+        (2, np.zeros((10, 1)), ValueError),
+        (4, kc.astype(np.float32), TypeError),
+        (5, np.ones(10, dtype=np.int64), TypeError),
+        (6, np.full(10, 3, dtype=np.int64), ValueError),
+        (7, np.zeros(4), ValueError),  # 4 axles: torques and roll_c no longer match
+        (9, ro, ValueError),
+        (10, np.zeros(14), ValueError),
+        (11, [0.0] * 9, TypeError),
+        (13, "0.001", TypeError),
+        (15, None, TypeError),
+        (16, None, TypeError),  # not callable
+        (17, 1, TypeError),
+        (18, 1.0, TypeError),
+        (19, sim._wheel_links[:-1], ValueError),
+        (19, [float(x) for x in sim._wheel_links], TypeError),
+        (19, 3, TypeError),
+        (20, (1, 2), ValueError),
+        (21, None, TypeError),
+        (22, "0", TypeError),
+    ]
+    for k, bad, exc in cases:
+        a = list(good)
+        a[k] = bad
+        with pytest.raises(exc) as e:
+            ck.wheel_step(*a)
+        assert str(e.value), k
+    with pytest.raises(TypeError, match="23 positional"):
+        ck.wheel_step(*good[:-1])
+    with pytest.raises(TypeError):
+        ck.WheelStep()  # made by wheel_step only
+    ws = ck.wheel_step(*good)
+    bullet = list(good)
+    bullet[12] = False
+    wb = ck.wheel_step(*bullet)
+    fz, mxl, myl = fz_b.tolist(), mx.tolist(), my.tolist()
+    step_cases = [
+        (ws, (ls[:-1], js, True, 1.0, None, None, None), ValueError),
+        (ws, (ls, js[:-1], True, 1.0, None, None, None), ValueError),
+        (ws, (None, js, True, 1.0, None, None, None), TypeError),
+        (ws, (ls, js, True, "1", None, None, None), TypeError),
+        (ws, (ls, js, True, 1.0, fz, mxl, myl), TypeError),  # the spring contact takes no contact sums
+        (wb, (ls, js, True, 1.0, None, None, None), TypeError),
+        (wb, (ls, js, True, 1.0, fz[:-1], mxl, myl), ValueError),
+        (wb, (ls, js, True, 1.0, fz, mxl, np.zeros(10)), TypeError),  # tuples or lists
+        (wb, (ls, js, True, 1.0, fz, [*mxl[:-1], "0"], myl), TypeError),
+    ]
+    for obj, a, exc in step_cases:
+        with pytest.raises(exc) as e:
+            obj.step(*a)
+        assert str(e.value)
+    with pytest.raises(TypeError, match="7 positional"):
+        ws.step(ls, js, True, 1.0, None, None)
+    assert math.isfinite(ws.step(ls, js, True, 1.0, None, None, None)[0])  # the good calls still work
+    assert math.isfinite(wb.step(ls, js, False, 1.0, fz, mxl, myl)[0])
