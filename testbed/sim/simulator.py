@@ -32,7 +32,8 @@ Per step, in this order (``step``):
    (wheel without its spin) at the contact point, in the wheel heading frame (x = spin axis × road normal) → κ, α
    (``testbed.vehicle.tyre``);
 4. the combined-slip forces of ``testbed.vehicle.tyre.tyre_forces`` (same equations, constants and order)
-   → ``applyExternalForce`` at the contact points;
+   → ``applyExternalForce`` at the contact points (with the compiled kernels the calls of steps 4-5 are
+   made from C by ``WheelStep.step``, ``_kernels.wheel_step``: the same arguments in the same order);
 5. drive torque, equal on the four drive wheels (open and inter-axle differentials), and rolling
    resistance on every wheel, as spin-joint torques; their reactions on the axle housings are routed
    where the hardware sends them: the drive reaction to the tractor frame (torque rods, engine mount),
@@ -439,8 +440,9 @@ class Simulator:
         """Advance one physics step with the driver's bicycle steer angle (rad, + left) and the total
         drive torque at the wheels (N m), both held over the step (module docstring: the order).
 
-        Steps 2-6 for all the wheels in one call of the compiled ``wheel_kernel`` (``testbed.sim._kernels``,
-        or with ``jit=False`` the scalar ``_forces_scalar``); the
+        Steps 2-6 for all the wheels in one call of the compiled ``wheel_kernel``'s maths (``WheelStep.step``
+        of ``testbed.sim._kernels``, which also makes the force and reaction-torque calls; or with
+        ``jit=False`` the scalar ``_forces_scalar``); the
         equations, their order and every constant are those of ``testbed.sim.kernel`` (the scalar
         reference, = ``testbed.vehicle.tyre.tyre_forces``, ``rolling_resistance_torque_nm``, ``slips``) and
         ``testbed.vehicle.suspension`` (``tests/sim/test_ckernels.py`` pins the kernel against them,
