@@ -295,6 +295,21 @@ def campaign_file_figures(cf: dict[str, Any]) -> list[Figure]:
         Figure(
             "campaign_wall_s", "  its wall time (RUN)", cf["wall_s"], "s", note=f"{cf['sim_cpu_s']:.0f} s simulate CPU"
         ),
+        *(
+            [
+                Figure(
+                    "campaign_worker_peak_rss_mb",
+                    "  peak memory of its workers (RUN)",
+                    cf["worker_peak_rss_bytes"] / 2**20,
+                    "MiB",
+                    TARGET_WORKER_RSS_MB,
+                    "max",
+                    note="VmHWM of each worker over all the runs it made",
+                )
+            ]
+            if cf.get("worker_peak_rss_bytes")
+            else []
+        ),
         Figure(
             "campaign_replay_s",
             f"replay of its {cf['runs']} logs, {cf['workers']} workers (RUN)",

@@ -175,12 +175,8 @@ def test_cli_json_into_a_missing_folder_fails_in_one_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "--json" in err
 
 
-def test_campaign_rtf_is_measured_on_the_campaign_file(tmp_path):
-    """``--campaign FILE``'s figure: the file RUN with 2 workers; campaign_rtf = the runs' simulated seconds
-    (physics steps x dt, settling included: 2 runs x (0.2 + 0.1) s) / the measured wall."""
-    from testbed.bench.campaign import campaign_file_rtf
-    from testbed.bench.figures import campaign_file_figures
-
+def _tiny_campaign(tmp_path):
+    """A 2-run campaign file (dlc, full and upward, 60 km/h, 0.2 s after 0.1 s of settling)."""
     f = tmp_path / "tiny.toml"
     f.write_text(
         '[campaign]\nname = "tiny"\n[grid]\nmanoeuvres = ["dlc"]\nloadings = ["full", "upward"]\n'
@@ -188,6 +184,16 @@ def test_campaign_rtf_is_measured_on_the_campaign_file(tmp_path):
         'estimators = ["static_ay"]\n',
         encoding="utf-8",
     )
+    return f
+
+
+def test_campaign_rtf_is_measured_on_the_campaign_file(tmp_path):
+    """``--campaign FILE``'s figure: the file RUN with 2 workers; campaign_rtf = the runs' simulated seconds
+    (physics steps x dt, settling included: 2 runs x (0.2 + 0.1) s) / the measured wall."""
+    from testbed.bench.campaign import campaign_file_rtf
+    from testbed.bench.figures import campaign_file_figures
+
+    f = _tiny_campaign(tmp_path)
     cf = campaign_file_rtf(f, tmp_path / "out")
     assert cf["runs"] == 2 and cf["workers"] == 2
     assert cf["simulated_s"] == pytest.approx(2 * 0.3, abs=2e-3)  # +1 step per run at most
@@ -216,13 +222,7 @@ def test_dask_scaling_runs_the_file_on_1_and_2_workers_and_projects(tmp_path):
     from testbed.bench.dask_scaling import dask_scaling, project
     from testbed.bench.figures import dask_figures
 
-    f = tmp_path / "tiny.toml"
-    f.write_text(
-        '[campaign]\nname = "tiny"\n[grid]\nmanoeuvres = ["dlc"]\nloadings = ["full", "upward"]\n'
-        'speeds_kmh = [60.0]\nsensors = ["ideal"]\n[run]\nduration_s = 0.2\nsettle_s = 0.1\n'
-        'estimators = ["static_ay"]\n',
-        encoding="utf-8",
-    )
+    f = _tiny_campaign(tmp_path)
     dk = dask_scaling(f, tmp_path / "dask")
     p1, p2 = dk["passes"]
     assert (p1["workers"], p2["workers"], dk["runs"]) == (1, 2, 2)
