@@ -161,6 +161,10 @@ def _rk4(
     and rows 0, 1 have entries in columns 0, 1, 4, 5 only: (F[0,0], F[0,1], F[0,4], F[0,5], F[1,0], F[1,1],
     F[1,4], F[1,5], F[4,5]). Per stage, the variational equation's rows are dΦ[0] = Φ[1] and
     dΦ[1] = a10 Φ[0] + a11 Φ[1] + a14 Φ[4], with Φ[4] = (0, 0, 0, 0, 1, F[4,5]) at the stage.
+
+    The four stages are written out one after the other rather than looped over a stage function: here a
+    call per stage costs about as much as the stage's arithmetic, and this function is the filter's
+    hottest path (its per-sample cost is a target of issue 14).
     """
     c_grav, c_ay, c_k, c_c = coef
     phi, dphi, ax, dax, ay, day = x
