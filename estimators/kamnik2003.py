@@ -447,14 +447,6 @@ def _process_noise_entries(
     )
 
 
-def _process_noise_series(
-    a10: float, a11: float, a14: float, q_roll: float, q_ax: float, q_ay: float, dt_s: float
-) -> np.ndarray | None:
-    """``_process_noise_entries`` as a (6, 6) array, or ``None``."""
-    q = _process_noise_entries(a10, a11, a14, q_roll, q_ax, q_ay, dt_s)
-    return None if q is None else np.array(q).reshape(_NX, _NX)
-
-
 # --------------------------------------------------------------------------------------------------
 # Output and measurement model: eq. 19-23
 # --------------------------------------------------------------------------------------------------

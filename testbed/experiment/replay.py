@@ -340,19 +340,13 @@ def _check_out_folder(out: Path) -> None:
         raise ReplayError(f"--out {out}: {parent} is not writable")
 
 
-def _cli_workers(workers: int | None) -> int:
-    """``--workers``: as given, or the CPU count (the campaign's default)."""
-    from testbed.experiment.campaign.executors import worker_count
-
-    return worker_count(workers)
-
-
 def cli_replay(args) -> int:
     """``llt-testbed replay``: 0 if every log replayed; 1 if some did not (the others' metrics are still
     written and printed); a missing path, an unknown estimator or a log's plug-in estimator without
     ``--estimator`` or ``--trust-log`` raises (one line, exit 2). Outputs flagged valid that are not finite or
     beyond |LLT| = 1 are warned about, and with ``--strict`` make the exit status 1."""
     from estimators.tables import collect_output_problems, format_output_problems
+    from testbed.experiment.campaign.executors import worker_count
 
     if args.out:
         _check_out_folder(Path(args.out))  # before replaying every log, not after
@@ -362,7 +356,7 @@ def cli_replay(args) -> int:
             args.estimator,
             trust_log=getattr(args, "trust_log", False),
             progress=True,
-            workers=_cli_workers(getattr(args, "workers", None)),
+            workers=worker_count(getattr(args, "workers", None)),  # as given, or the CPU count (as campaign)
         )
     for msg in outcome.errors.values():
         print(f"llt-testbed replay: error: {msg}", file=sys.stderr)

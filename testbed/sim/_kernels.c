@@ -50,7 +50,7 @@ enum {
     SC_TIP_SIDE_TRAILER, SC_TIP_TRACTOR, SC_TIP_SIDE_TRACTOR, SC_CHK, SC_N
 };
 
-#define SLIP_V_MIN_MPS 3.0 /* = kernel.SLIP_V_MIN_MPS (checked by pack_wheels) */
+#define SLIP_V_MIN_MPS 3.0 /* = kernel.SLIP_V_MIN_MPS (exported; Simulator checks it) */
 
 static PyObject *np_empty = NULL; /* numpy.empty, for snapshot_kernel's results */
 
@@ -573,6 +573,34 @@ static WConsts consts_of(const Py_buffer *B, Py_ssize_t n, Py_ssize_t na)
     return K;
 }
 
+/* The 12 constant and output arrays of kernel_arrays.pack_wheels and the Simulator's buffers, in
+ * wheel_kernel's order (sph, n_sph, r_e_a, f_r_a, kc, driven, row_a, roll_k, roll_c, out, torques,
+ * react: its args[11..22], wheel_step's args[0..11]), checked and acquired into B; *K points into them.
+ * -1 with an exception (the caller releases B). */
+static int bind_wheel_consts(PyObject *const *a, Py_buffer *B, WConsts *K)
+{
+    /* sizes from r_e_a (n wheels) and roll_k (na axles) */
+    if (get_array(a[2], "r_e_a", K_F64, 0, 1, -1, -1, -1, &B[W_RE]) < 0 ||
+        get_array(a[7], "roll_k", K_F64, 0, 1, -1, -1, -1, &B[W_RK]) < 0)
+        return -1;
+    const Py_ssize_t n = B[W_RE].shape[0], na = B[W_RK].shape[0];
+    if (get_array(a[0], "sph", K_F64, 0, 3, n, -1, 4, &B[W_SPH]) < 0 ||
+        get_array(a[1], "n_sph", K_I64, 0, 1, n, -1, -1, &B[W_NSPH]) < 0 ||
+        get_array(a[3], "f_r_a", K_F64, 0, 1, n, -1, -1, &B[W_FR]) < 0 ||
+        get_array(a[4], "kc", K_F64, 0, 2, n, 16, -1, &B[W_KC]) < 0 ||
+        get_array(a[5], "driven", K_BOOL, 0, 1, n, -1, -1, &B[W_DRV]) < 0 ||
+        get_array(a[6], "row_a", K_I64, 0, 1, n, -1, -1, &B[W_ROW]) < 0 ||
+        get_array(a[8], "roll_c", K_F64, 0, 1, na, -1, -1, &B[W_RC]) < 0 ||
+        get_array(a[9], "out", K_F64, 1, 2, OUT_ROWS, n, -1, &B[W_OUT]) < 0 ||
+        get_array(a[10], "torques", K_F64, 1, 1, n + na, -1, -1, &B[W_TQ]) < 0 ||
+        get_array(a[11], "react", K_F64, 1, 2, 3, 3, -1, &B[W_RCT]) < 0)
+        return -1;
+    *K = consts_of(B, n, na);
+    if (index_range(K->n_sph, n, 0, K->m + 1, "n_sph") < 0 || index_range(K->row_a, n, 0, 3, "row_a") < 0)
+        return -1;
+    return 0;
+}
+
 static PyObject *wheel_kernel(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)mod;
@@ -589,26 +617,12 @@ static PyObject *wheel_kernel(PyObject *mod, PyObject *const *args, Py_ssize_t n
         arg_double(args[7], "dt", &dt) < 0 || arg_double(args[8], "q_drive", &q_drive) < 0 ||
         arg_double(args[9], "spin_smooth", &spin_smooth) < 0 || arg_double(args[10], "tan_alpha_max", &tam) < 0)
         return NULL;
-    /* sizes from r_e_a (n wheels) and roll_k (na axles) */
-    if (get_array(args[13], "r_e_a", K_F64, 0, 1, -1, -1, -1, &B[W_RE]) < 0) goto done;
-    if (get_array(args[18], "roll_k", K_F64, 0, 1, -1, -1, -1, &B[W_RK]) < 0) goto done;
-    const Py_ssize_t n = B[W_RE].shape[0], na = B[W_RK].shape[0];
-    if (get_array(args[4], "fz_b", K_F64, 0, 1, n, -1, -1, &B[W_FZB]) < 0 ||
-        get_array(args[5], "mx", K_F64, 0, 1, n, -1, -1, &B[W_MX]) < 0 ||
-        get_array(args[6], "my", K_F64, 0, 1, n, -1, -1, &B[W_MY]) < 0 ||
-        get_array(args[11], "sph", K_F64, 0, 3, n, -1, 4, &B[W_SPH]) < 0 ||
-        get_array(args[12], "n_sph", K_I64, 0, 1, n, -1, -1, &B[W_NSPH]) < 0 ||
-        get_array(args[14], "f_r_a", K_F64, 0, 1, n, -1, -1, &B[W_FR]) < 0 ||
-        get_array(args[15], "kc", K_F64, 0, 2, n, 16, -1, &B[W_KC]) < 0 ||
-        get_array(args[16], "driven", K_BOOL, 0, 1, n, -1, -1, &B[W_DRV]) < 0 ||
-        get_array(args[17], "row_a", K_I64, 0, 1, n, -1, -1, &B[W_ROW]) < 0 ||
-        get_array(args[19], "roll_c", K_F64, 0, 1, na, -1, -1, &B[W_RC]) < 0 ||
-        get_array(args[20], "out", K_F64, 1, 2, OUT_ROWS, n, -1, &B[W_OUT]) < 0 ||
-        get_array(args[21], "torques", K_F64, 1, 1, n + na, -1, -1, &B[W_TQ]) < 0 ||
-        get_array(args[22], "react", K_F64, 1, 2, 3, 3, -1, &B[W_RCT]) < 0)
+    WConsts K;
+    if (bind_wheel_consts(args + 11, B, &K) < 0) goto done;
+    if (get_array(args[4], "fz_b", K_F64, 0, 1, K.n, -1, -1, &B[W_FZB]) < 0 ||
+        get_array(args[5], "mx", K_F64, 0, 1, K.n, -1, -1, &B[W_MX]) < 0 ||
+        get_array(args[6], "my", K_F64, 0, 1, K.n, -1, -1, &B[W_MY]) < 0)
         goto done;
-    const WConsts K = consts_of(B, n, na);
-    if (index_range(K.n_sph, n, 0, K.m + 1, "n_sph") < 0 || index_range(K.row_a, n, 0, 3, "row_a") < 0) goto done;
     double chk;
     if (wheel_compute(&K, args[0], args[1], spring, tyre_on, B[W_FZB].buf, B[W_MX].buf, B[W_MY].buf, dt, q_drive,
                       spin_smooth, tam, &chk) < 0)
@@ -868,27 +882,9 @@ static PyObject *wheel_step(PyObject *mod, PyObject *const *args, Py_ssize_t nar
     self->apply_force = self->apply_torque = self->body = self->world = self->client = NULL;
     self->wheel_links = self->reaction_links = NULL;
     self->scratch = NULL;
-    Py_buffer *B = self->B;
     /* args[0..11] = wheel_kernel's args[11..22] */
-    if (get_array(args[2], "r_e_a", K_F64, 0, 1, -1, -1, -1, &B[W_RE]) < 0 ||
-        get_array(args[7], "roll_k", K_F64, 0, 1, -1, -1, -1, &B[W_RK]) < 0)
-        goto fail;
-    const Py_ssize_t n = B[W_RE].shape[0], na = B[W_RK].shape[0];
-    if (get_array(args[0], "sph", K_F64, 0, 3, n, -1, 4, &B[W_SPH]) < 0 ||
-        get_array(args[1], "n_sph", K_I64, 0, 1, n, -1, -1, &B[W_NSPH]) < 0 ||
-        get_array(args[3], "f_r_a", K_F64, 0, 1, n, -1, -1, &B[W_FR]) < 0 ||
-        get_array(args[4], "kc", K_F64, 0, 2, n, 16, -1, &B[W_KC]) < 0 ||
-        get_array(args[5], "driven", K_BOOL, 0, 1, n, -1, -1, &B[W_DRV]) < 0 ||
-        get_array(args[6], "row_a", K_I64, 0, 1, n, -1, -1, &B[W_ROW]) < 0 ||
-        get_array(args[8], "roll_c", K_F64, 0, 1, na, -1, -1, &B[W_RC]) < 0 ||
-        get_array(args[9], "out", K_F64, 1, 2, OUT_ROWS, n, -1, &B[W_OUT]) < 0 ||
-        get_array(args[10], "torques", K_F64, 1, 1, n + na, -1, -1, &B[W_TQ]) < 0 ||
-        get_array(args[11], "react", K_F64, 1, 2, 3, 3, -1, &B[W_RCT]) < 0)
-        goto fail;
-    self->K = consts_of(B, n, na);
-    if (index_range(self->K.n_sph, n, 0, self->K.m + 1, "n_sph") < 0 ||
-        index_range(self->K.row_a, n, 0, 3, "row_a") < 0)
-        goto fail;
+    if (bind_wheel_consts(args, self->B, &self->K) < 0) goto fail;
+    const Py_ssize_t n = self->K.n;
     self->wheel_links = int_tuple(args[WS_WLINKS], n, "wheel_links");
     if (self->wheel_links == NULL) goto fail;
     self->reaction_links = int_tuple(args[WS_RLINKS], 3, "reaction_links");
@@ -1281,9 +1277,14 @@ PyMODINIT_FUNC PyInit__kernels(void)
         Py_DECREF(m);
         return NULL;
     }
-    if (PyModule_AddIntConstant(m, "OUT_ROWS", OUT_ROWS) < 0 || PyModule_AddIntConstant(m, "SC_N", SC_N) < 0) {
+    /* the layout and the constant the Simulator checks against its Python side (kernel_arrays, kernel) */
+    PyObject *slip = PyFloat_FromDouble(SLIP_V_MIN_MPS);
+    if (slip == NULL || PyModule_AddIntConstant(m, "OUT_ROWS", OUT_ROWS) < 0 ||
+        PyModule_AddIntConstant(m, "SC_N", SC_N) < 0 || PyModule_AddObjectRef(m, "SLIP_V_MIN_MPS", slip) < 0) {
+        Py_XDECREF(slip);
         Py_DECREF(m);
         return NULL;
     }
+    Py_DECREF(slip);
     return m;
 }

@@ -12,14 +12,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["pack_wheels", "pack_snapshot", "OUT_ROWS", "SC_N", "TIP_SIDES", "TIP_ROWS", "SLIP_V_MIN_MPS"]
+__all__ = ["pack_wheels", "pack_snapshot", "OUT_ROWS", "SC_N", "TIP_SIDES", "TIP_ROWS"]
 
 # Rows of the kernel's output ``out`` (shape (OUT_ROWS, n_wheels)), one quantity per row so that one
 # ``out.tolist()`` gives a list per quantity
 OUT_FX_W, OUT_FY_W, OUT_FZ_W, OUT_CX, OUT_CY, OUT_APPLY, OUT_FZ, OUT_FX, OUT_FY = range(9)
 OUT_ROWS = 9
-
-SLIP_V_MIN_MPS = 3.0  # the kernels' slip regularising speed (= kernel.SLIP_V_MIN_MPS, checked by pack_wheels)
 
 # Entries of ``snapshot_kernel``'s second result, the scalar fields of a SimState
 (
@@ -50,13 +48,9 @@ TIP_SIDES = ("", "left", "right")  # SC_TIP_SIDE_* codes; -1: a support line wit
 TIP_ROWS = ("trailer_l", "trailer_r", "drive_l", "drive_r", "steer_l", "steer_r")
 
 
-def pack_wheels(
-    wheels: Sequence[Any], roll_k: Sequence[float], roll_c: Sequence[float], slip_v_min: float
-) -> dict[str, np.ndarray]:
+def pack_wheels(wheels: Sequence[Any], roll_k: Sequence[float], roll_c: Sequence[float]) -> dict[str, np.ndarray]:
     """The kernel's per-wheel and per-axle constant arrays from ``SimModel.wheels`` (``WheelSpec``) and
     the axles' roll constants."""
-    if slip_v_min != SLIP_V_MIN_MPS:
-        raise ValueError(f"the kernel's slip regularising speed {SLIP_V_MIN_MPS} is not {slip_v_min}")
     n = len(wheels)
     m = max(len(w.spheres) for w in wheels)
     sph = np.zeros((n, m, 4))

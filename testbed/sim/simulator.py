@@ -141,7 +141,6 @@ __all__ = [
     "euler_zyx",
 ]
 
-_SC_CHK = 19  # = testbed.sim.kernel_arrays.SC_CHK
 _STEER_MAX_TORQUE_NM = 1.0e5
 _STEER_POSITION_GAIN = 0.1  # error closes by 10 % per step: a 10 ms steering actuator
 _BRAKE_TORQUE_NM = 1.0e5  # static-friction mode: parked with the brakes on
@@ -325,11 +324,16 @@ class Simulator:
         if ck is None:
             self.jit = False
             return
-        self._wheel_kernel, self._snapshot_kernel = ck.wheel_kernel, ck.snapshot_kernel
+        built = (ck.SLIP_V_MIN_MPS, ck.OUT_ROWS, ck.SC_N)
+        if built != (SLIP_V_MIN_MPS, kernel_arrays.OUT_ROWS, kernel_arrays.SC_N):
+            raise SimulationError(
+                f"testbed.sim._kernels was built from another source (slip speed, output rows, scalars {built}): "
+                "rebuild it with python3 -m pip install -e ."
+            )
+        self._snapshot_kernel = ck.snapshot_kernel
         self._kernel_consts = kernel_arrays.pack_wheels(
-            m.wheels, m.roll_stiffness_nm_per_rad, m.roll_damping_nms_per_rad, SLIP_V_MIN_MPS
+            m.wheels, m.roll_stiffness_nm_per_rad, m.roll_damping_nms_per_rad
         )
-        self._no_contacts = np.zeros(n)
         self._k_out = np.zeros((kernel_arrays.OUT_ROWS, n))
         self._k_torques = np.zeros(n + m.n_axles)
         self._k_react = np.zeros((3, 3))
@@ -681,7 +685,7 @@ class Simulator:
             self._steer_rows[1],
         )
         scl = sc.tolist()
-        if not math.isfinite(scl[_SC_CHK]):
+        if not math.isfinite(scl[kernel_arrays.SC_CHK]):
             raise SimulationError(f"non-finite state at t = {self.time_s:.3f} s")
         return state_from_buffer(
             buf,

@@ -14,7 +14,7 @@ from estimators.kamnik2003 import (
     Kamnik2003,
     Kamnik2003Tuning,
     TrailerEKF,
-    _process_noise_series,
+    _process_noise_entries,
     discrete_process,
     discrete_process_noise,
     expm_small,
@@ -146,6 +146,12 @@ def test_discrete_process_is_bit_identical_to_the_numpy_stages(dt):
         x_new, f_new = discrete_process(x, P, dt)
         np.testing.assert_array_equal(x_new, x_ref)
         np.testing.assert_array_equal(f_new, f_ref)
+
+
+def _process_noise_series(a10, a11, a14, q_roll, q_ax, q_ay, dt_s):
+    """``_process_noise_entries`` (what TrailerEKF uses) as a (6, 6) array, or ``None``."""
+    q = _process_noise_entries(a10, a11, a14, q_roll, q_ax, q_ay, dt_s)
+    return None if q is None else np.array(q).reshape(6, 6)
 
 
 @pytest.mark.parametrize("dt", [0.1, 0.01, 0.05, 0.113, 0.2])

@@ -33,6 +33,18 @@ DT = 0.001
 SMOOTH = 0.5  # simulator._SPIN_SIGN_SMOOTHING_RADPS
 
 
+def test_the_extension_was_built_with_the_python_sides_constants(monkeypatch):
+    """The C source's slip regularising speed and output layout are those of ``testbed.sim.kernel`` and
+    ``kernel_arrays``; a build that differs (a stale extension) is refused in one line, naming the fix."""
+    from testbed.sim import kernel
+    from testbed.sim.client import SimulationError
+
+    assert (ck.SLIP_V_MIN_MPS, ck.OUT_ROWS, ck.SC_N) == (kernel.SLIP_V_MIN_MPS, ka.OUT_ROWS, ka.SC_N)
+    monkeypatch.setattr(ka, "OUT_ROWS", ka.OUT_ROWS + 1)
+    with pytest.raises(SimulationError, match="built from another source.*pip install -e"):
+        Simulator(default_vehicle("full"), DT)
+
+
 def test_py_hypot_is_cpythons_hypot_bit_for_bit():
     """The kernels' hypot against ``math.hypot`` over magnitudes from 1e-290 to 1e300 and ratios from
     1e-16 to 1e6 (normal numbers), zeros, infinities and nans."""
@@ -224,7 +236,7 @@ def test_a_default_simulator_runs_the_c_kernels_and_imports_no_numba():
     code = (
         "import sys; from testbed.sim.simulator import Simulator; from testbed.vehicle.params import default_vehicle\n"
         "s = Simulator(default_vehicle('full'), 0.001, initial_speed_mps=10.0); s.step(0.0, 0.0); s.state()\n"
-        "print(s.jit, 'numba' in sys.modules, type(s._wheel_kernel).__name__)"
+        "print(s.jit, 'numba' in sys.modules, type(s._wheel_step).__name__)"
     )
     env = {k: v for k, v in os.environ.items() if k != "LLT_TESTBED_JIT"}
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
@@ -304,6 +316,17 @@ def _bad_wheel_cases(args):
     ]
 
 
+def _each_bad_argument_raises(fn, good, cases):
+    """``fn(*good)`` with one argument replaced per case, ``(index, bad value, exception)``, raises that
+    exception with a message."""
+    for k, bad, exc in cases:
+        a = list(good)
+        a[k] = bad
+        with pytest.raises(exc) as e:
+            fn(*a)
+        assert str(e.value), k
+
+
 def test_wheel_kernel_rejects_bad_arguments_without_writing(sim):
     js, ls, fz_b, mx, my = _readings(sim)
     args, out, tq, react = _wheel_args(sim, js, ls, True, True, fz_b, mx, my, 100.0)
@@ -377,12 +400,7 @@ def test_snapshot_kernel_rejects_bad_arguments(sim):
         (23, -1, ValueError),
         (23, 1.0, TypeError),
     ]
-    for k, bad, exc in cases:
-        a = list(args)
-        a[k] = bad
-        with pytest.raises(exc) as e:
-            ck.snapshot_kernel(*a)
-        assert str(e.value), k
+    _each_bad_argument_raises(ck.snapshot_kernel, args, cases)
     with pytest.raises(TypeError, match="24 positional"):
         ck.snapshot_kernel(*args[:-1])
     a = list(args)
@@ -539,12 +557,7 @@ def test_wheel_step_rejects_bad_arguments(sim):
         (21, None, TypeError),
         (22, "0", TypeError),
     ]
-    for k, bad, exc in cases:
-        a = list(good)
-        a[k] = bad
-        with pytest.raises(exc) as e:
-            ck.wheel_step(*a)
-        assert str(e.value), k
+    _each_bad_argument_raises(ck.wheel_step, good, cases)
     with pytest.raises(TypeError, match="23 positional"):
         ck.wheel_step(*good[:-1])
     with pytest.raises(TypeError):

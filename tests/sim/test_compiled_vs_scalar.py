@@ -106,7 +106,7 @@ def test_a_read_only_install_runs_the_compiled_kernels_without_writing_into_the_
         "s = Simulator(default_vehicle('full'), 0.001, initial_speed_mps=10.0)\n"
         "[s.step(0.01, 100.0) for _ in range(50)]\n"
         "st = s.state()\n"
-        "print(s.jit, type(s._wheel_kernel).__name__, 'numba' in sys.modules, st.speed_mps > 9.0)"
+        "print(s.jit, type(s._wheel_step).__name__, 'numba' in sys.modules, st.speed_mps > 9.0)"
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA", "PYTHON", "LLT_TESTBED"))}
     env["PYTHONPATH"] = str(site)  # and bytecode caching on (the default): it must not write either
