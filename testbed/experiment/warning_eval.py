@@ -49,6 +49,12 @@ event views only those with a summary (without one the event times are unknown; 
 event views have no rows). ``events``: the event occurrences in those runs (hits + misses).
 ``lead_s_median`` / ``lead_s_min``: over the hits; NaN without hits.
 
+**Open-loop runs only.** A run whose configuration drives a controller (its summary's ``config.controller``
+is not ``"none"``) is left out of every view: the controller acts on the warning, so its events are no longer
+the vehicle's own (a rollover it prevented would score the alarm that prevented it as a nuisance alarm).
+``testbed.experiment.closed_loop_eval`` scores those runs against their open-loop twins; ``controlled_runs``
+names them.
+
 Sensor profiles: the functions here evaluate the runs they are given. ``campaign_warnings`` (what the
 campaign writes to ``DIR/warnings.csv``) evaluates each sensor profile on its own, with a leading
 ``sensors`` column.
@@ -77,6 +83,7 @@ from testbed.experiment.alarms import alarm_episodes as alarm_episodes
 from testbed.experiment.alarms import event_occurrences as event_occurrences
 from testbed.experiment.alarms import event_times as event_times
 from testbed.experiment.alarms import first_crossings as first_crossings
+from testbed.records.config import OPEN_LOOP
 
 __all__ = [
     "THRESHOLDS",
@@ -92,6 +99,7 @@ __all__ = [
     "first_crossings",
     "alarm_episodes",
     "timecourse_estimators",
+    "controlled_runs",
     "evaluate_warnings",
     "primary_runs",
     "campaign_warnings",
@@ -367,6 +375,18 @@ def _run_view(tc: pd.DataFrame, summary: Mapping[str, Any] | None, thr: np.ndarr
     )
 
 
+def controlled_runs(summaries: Mapping[str, Mapping[str, Any]] | None) -> list[str]:
+    """The run ids whose summary's configuration drives a controller (``config.controller`` other than
+    ``"none"``): closed-loop runs, which the warning views leave out (module docstring)."""
+    out = []
+    for rid, s in (summaries or {}).items():
+        cfg = s.get("config") if isinstance(s, Mapping) else None
+        ctl = cfg.get("controller", OPEN_LOOP) if isinstance(cfg, Mapping) else OPEN_LOOP
+        if (ctl or OPEN_LOOP) != OPEN_LOOP:
+            out.append(str(rid))
+    return out
+
+
 def evaluate_warnings(
     timecourses: Mapping[str, pd.DataFrame],
     summaries: Mapping[str, Mapping[str, Any]] | None = None,
@@ -383,10 +403,12 @@ def evaluate_warnings(
     one are left out of the event views); ``run_ids``: the runs to evaluate (default: every run with a
     time course; ids without a time course are skipped); ``estimators``: default every estimator found in
     the time courses; ``manoeuvres``: run id → manoeuvre (default: the summary's ``config.manoeuvre``).
-    Runs of different manoeuvres are evaluated apart, never pooled.
+    Runs of different manoeuvres are evaluated apart, never pooled; closed-loop runs (``controlled_runs``) are
+    left out.
     """
     summaries = summaries or {}
-    ids = [r for r in (run_ids if run_ids is not None else timecourses) if r in timecourses]
+    skip = set(controlled_runs(summaries))
+    ids = [r for r in (run_ids if run_ids is not None else timecourses) if r in timecourses and r not in skip]
     thr = np.asarray(thresholds, dtype=float)
     if estimators is None:
         estimators = []

@@ -17,6 +17,7 @@ from testbed.experiment.warning_eval import (
     SAFE_LEVEL,
     THRESHOLDS,
     best_operating_points,
+    controlled_runs,
     evaluate_warnings,
     warnings_at,
 )
@@ -56,8 +57,18 @@ def _warning_section(
     tables = {p: t for p, t in tables.items() if not t.empty}
     if not tables:
         return lines + _alarm_fallback_lines(df)
+    controlled = set(controlled_runs(summaries))
     counts = ", ".join(
-        f"`{p}` {sum(1 for r in _profile_runs(df, p) if r in (summaries or {}))}" for p in profiles if p in tables
+        f"`{p}` {sum(1 for r in _profile_runs(df, p) if r in (summaries or {}) and r not in controlled)}"
+        for p in profiles
+        if p in tables
+    )
+    closed = (
+        f" The {len(controlled)} closed-loop runs (a controller acted on the warning, so their events are not the "
+        f"vehicle's own) are left out of every warning figure and table here; the closed-loop section scores them "
+        f"against their open-loop twins."
+        if controlled
+        else ""
     )
     lines.append(
         f"`testbed.experiment.warning_eval`, each sensor profile on its own ({_profiles_text(list(tables))}), "
@@ -70,7 +81,7 @@ def _warning_section(
         f"alarm's onset; else it is a miss. Every other alarm before the event, or in a run without it, is a "
         f"nuisance alarm; false alarms count the runs without the event that alarmed; *safe runs*: true max "
         f"abs(LLT_B) < {SAFE_LEVEL:g}. View `llt_threshold`: detection of true abs(LLT) ≥ θ of the same signal, "
-        f"lead = t(truth crosses) − t(estimate crosses).\n"
+        f"lead = t(truth crosses) − t(estimate crosses).{closed}\n"
     )
     lines += _warning_figure_lines(df, tables=tables, estimators=estimators, figdir=figdir)
     lines += _warning_table_lines(tables, estimators=estimators)

@@ -34,6 +34,7 @@ from testbed.experiment.warning_eval import (
     alarm_episodes,
     best_operating_points,
     campaign_warnings,
+    controlled_runs,
     evaluate_warnings,
     event_occurrences,
     event_times,
@@ -247,6 +248,22 @@ def test_an_alarm_5_s_before_the_event_is_a_nuisance_not_a_hit():
     r = row(evaluate_warnings({"r": tc}, {"r": summary}), "e", "llt_b", "trailer_wheel_lift", 0.8)
     assert (r["hits"], r["misses"], r["nuisance_alarms"]) == (0, 1, 0)
     assert alarm_episodes(T, tc["e.llt_b"], 0.8) == [(9.5, 10.0)]
+
+
+def test_a_closed_loop_run_is_left_out_of_the_warning_views():
+    """A run whose controller braked on the alarm and so prevented the lift would otherwise score that alarm as a
+    nuisance alarm in a run without a lift; the views take the open-loop runs only."""
+    tc, summary = _one_alarm_run([(7.0, 9.0)])  # open loop: the alarm 2 s before the lift
+    open_loop = {**summary, "config": {"manoeuvre": "dlc", "controller": "none"}}
+    twin_tc = tc.assign(llt_b_true=0.5)  # the same alarm; the brakes kept the wheels down
+    braked = {"rolled_over": False, "events": [], "max_abs_llt_b_true": 0.7}
+    braked["config"] = {"manoeuvre": "dlc", "controller": "llt_brake"}
+    summaries = {"r": open_loop, "r-llt_brake": braked, "old": summary}  # "old": a summary without a config
+    assert controlled_runs(summaries) == ["r-llt_brake"]
+    t = evaluate_warnings({"r": tc, "r-llt_brake": twin_tc}, summaries)
+    r = row(t, "e", "llt_b", "trailer_wheel_lift", 0.8)
+    assert (r["runs"], r["hits"], r["nuisance_alarms"], r["false_alarms"]) == (1, 1, 0, 0)
+    assert row(t, "e", "llt_b", "llt_threshold", 0.8)["runs"] == 1
 
 
 def test_two_wheeling_is_scored_at_every_start_and_every_row_is_of_one_manoeuvre():
