@@ -18,7 +18,9 @@ def estimator_costs(
     samples: pd.DataFrame, *, estimator_rate_hz: float = 10.0, repeats: int = 5, names: Iterable[str] | None = None
 ) -> dict[str, dict[str, float]]:
     """CPU seconds per sample of each estimator (default: every built-in) over ``samples`` (a
-    ``RunResult.samples`` table), built as ``testbed.experiment.run`` builds it; median of ``repeats`` passes.
+    ``RunResult.samples`` table), built as ``testbed.experiment.run`` builds it; the **best of ``repeats``
+    passes** (the code is deterministic: another process, a cache eviction or a frequency step only adds time to
+    a pass, so the fastest pass is the estimate of the code's own cost; ``*_median`` keep the median beside it).
     ``cpu_s_per_sample`` is the process's CPU time (BLAS helper threads included: what the machine
     pays), ``thread_cpu_s_per_sample`` the calling thread's; on one BLAS thread, as the runs and replay
     run estimators (``estimators.run_estimator``: otherwise idle BLAS threads spinning are counted)."""
@@ -45,8 +47,10 @@ def estimator_costs(
             per.append(clk.process / len(records))
             per_thread.append(cpu / len(records))
         out[name] = {
-            "cpu_s_per_sample": median(per),
-            "thread_cpu_s_per_sample": median(per_thread),
+            "cpu_s_per_sample": min(per),
+            "thread_cpu_s_per_sample": min(per_thread),
+            "cpu_s_per_sample_median": median(per),
+            "thread_cpu_s_per_sample_median": median(per_thread),
             "samples": len(records),
             "repeats": repeats,
         }

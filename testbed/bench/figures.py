@@ -196,17 +196,23 @@ def realtime_figures(rt: dict[str, Any]) -> list[Figure]:
 
 
 def estimator_figures(ec: dict[str, dict[str, Any]]) -> list[Figure]:
-    """One per-sample cost per estimator (``estimator_costs``)."""
-    return [
-        Figure(
-            f"estimator_us_per_sample.{name}",
-            f"estimator {name}, per sample",
-            1e6 * e["cpu_s_per_sample"],
-            "us",
-            note=f"process CPU (main thread {1e6 * e['thread_cpu_s_per_sample']:.0f} us); {e['samples']} samples",
+    """One per-sample cost per estimator (``estimator_costs``: the best pass, its median beside it)."""
+    out = []
+    for name, e in ec.items():
+        med = 1e6 * e.get("cpu_s_per_sample_median", e["cpu_s_per_sample"])
+        out.append(
+            Figure(
+                f"estimator_us_per_sample.{name}",
+                f"estimator {name}, per sample",
+                1e6 * e["cpu_s_per_sample"],
+                "us",
+                note=(
+                    f"process CPU, best of {e.get('repeats', 1)} passes (median {med:.0f} us; main thread "
+                    f"{1e6 * e['thread_cpu_s_per_sample']:.0f} us); {e['samples']} samples"
+                ),
+            )
         )
-        for name, e in ec.items()
-    ]
+    return out
 
 
 def campaign_figures(

@@ -35,7 +35,7 @@ class BenchSizes:
     loop_settle_s: float = 1.0  # ... and settling
     realtime_duration_s: float = 15.0  # the real-time-factor run (a paper run: 15 s + 2 s settling)
     realtime_settle_s: float = 2.0
-    estimator_repeats: int = 5
+    estimator_repeats: int = 20  # passes over the run's samples per estimator; the bench takes the best
     campaign_loadings: tuple[str, ...] = ("full", "upward")
     campaign_duration_s: float = 5.0
     campaign_settle_s: float = 2.0
