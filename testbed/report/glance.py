@@ -16,7 +16,6 @@ from testbed.experiment.warning_eval import (
     HIT_WINDOW_S,
     NUISANCE_BUDGET_PER_RUN,
     best_operating_points,
-    evaluate_warnings,
 )
 from testbed.report.document import Block, Figure, Glance, Table, fmt
 from testbed.report.figures import (
@@ -127,15 +126,14 @@ def glance_table(df: pd.DataFrame, warnings: pd.DataFrame, *, estimators: Sequen
 def _glance_section(
     df: pd.DataFrame,
     *,
-    timecourses: Mapping[str, pd.DataFrame],
-    summaries: Mapping[str, Mapping[str, Any]] | None,
+    warnings: Mapping[str, pd.DataFrame],
     estimators: Sequence[str],
     profiles: Sequence[str],
     figdir: Path,
 ) -> list[Block]:
     """The first screen ("At a glance"): per sensor profile, every estimator's r.m.s. and its warning at the nuisance
     budget in one table, and beside it the lead-versus-nuisance trade-off of the manoeuvre with the most
-    trailer-wheel lifts."""
+    trailer-wheel lifts. ``warnings``: each profile's ``evaluate_warnings`` table (none without time courses)."""
     lines: list[Block] = [
         "## At a glance\n",
         f"Per sensor profile: mean r.m.s. error over the runs (every sample counted), and the warning of the "
@@ -143,14 +141,8 @@ def _glance_section(
         f"(an alarm on within {HIT_WINDOW_S:g} s before the lift warns of it); {BEST_MARK.strip()}: the best in "
         f"its column for that manoeuvre. Details in the sections below.\n",
     ]
-    runs = df.drop_duplicates("run_id")
-    mans = {str(r): str(m) for r, m in zip(runs["run_id"], runs["manoeuvre"])}
     for prof in profiles:
-        warn = (
-            evaluate_warnings(timecourses, summaries, run_ids=_profile_runs(df, prof), estimators=None, manoeuvres=mans)
-            if timecourses
-            else pd.DataFrame()
-        )
+        warn = warnings.get(prof, pd.DataFrame())
         table = glance_table(df, warn, estimators=estimators, sensors=prof)
         figure = None
         if not warn.empty:
@@ -170,7 +162,7 @@ def _glance_section(
             )
         n = len(_profile_runs(df, prof))
         note = f"{n} run{'s' if n != 1 else ''}; runs warned: of the runs whose trailer wheels lift." + (
-            "" if timecourses else " No time courses: the warning is not evaluated."
+            "" if warnings else " No time courses: the warning is not evaluated."
         )
         lines.append(Glance(f"`{prof}` sensors", Table(table, GLANCE_COLUMNS), figure, note))
     lines.append("")

@@ -129,19 +129,20 @@ def report_blocks(
         profiles=profiles,
     )
     blocks += _output_problem_lines(summaries)
+    # the warning sweep of each profile, once: the first screen, the time courses' operating points and the
+    # warning section all read it (about 1.5 s a profile on the paper campaign)
+    runs = df.drop_duplicates("run_id")
+    mans = {str(r): str(m) for r, m in zip(runs["run_id"], runs["manoeuvre"])}
+    warnings = {
+        p: evaluate_warnings(tcs, summaries, run_ids=_profile_runs(df, p), estimators=None, manoeuvres=mans)
+        for p in profiles
+    }
     blocks += _glance_section(
-        df, timecourses=tcs, summaries=summaries, estimators=estimators, profiles=profiles, figdir=figdir
+        df, warnings=warnings if tcs else {}, estimators=estimators, profiles=profiles, figdir=figdir
     )
     blocks += _comparison_section(df, estimators=estimators, profiles=profiles, figdir=figdir)
     blocks += _rms_section(profile_view(df), estimators=estimators, profiles=profiles, figdir=figdir)
-    runs = df.drop_duplicates("run_id")
-    mans = {str(r): str(m) for r, m in zip(runs["run_id"], runs["manoeuvre"])}
-    operating = {
-        p: best_operating_points(
-            evaluate_warnings(tcs, summaries, run_ids=_profile_runs(df, p), estimators=None, manoeuvres=mans)
-        )
-        for p in (profiles if tcs and summaries else [])
-    }
+    operating = {p: best_operating_points(warnings[p]) for p in (profiles if tcs and summaries else [])}
     blocks += _timecourse_section(
         df,
         timecourses=tcs,
@@ -152,7 +153,7 @@ def report_blocks(
         operating=operating,
     )
     blocks += _warning_section(
-        df, timecourses=tcs, summaries=summaries, estimators=estimators, profiles=profiles, figdir=figdir
+        df, warnings=warnings, summaries=summaries, estimators=estimators, profiles=profiles, figdir=figdir
     )
     blocks += closed_loop_blocks(summaries, figdir)  # nothing without closed-loop runs
     blocks += _imu_section(df, summaries=summaries, sensors=sensors)

@@ -18,7 +18,6 @@ from testbed.experiment.warning_eval import (
     THRESHOLDS,
     best_operating_points,
     controlled_runs,
-    evaluate_warnings,
     warnings_at,
 )
 from testbed.report.document import Block, Figure, Table
@@ -41,20 +40,14 @@ REPORT_THRESHOLDS = (0.8, 0.9)
 def _warning_section(
     df: pd.DataFrame,
     *,
-    timecourses: Mapping[str, pd.DataFrame],
+    warnings: Mapping[str, pd.DataFrame],
     summaries: Mapping[str, Mapping[str, Any]] | None,
     estimators: Sequence[str],
     profiles: Sequence[str],
     figdir: Path,
 ) -> list[Block]:
     lines: list[Block] = ["\n## Rollover warning\n"]
-    runs = df.drop_duplicates("run_id")
-    mans = {str(r): str(m) for r, m in zip(runs["run_id"], runs["manoeuvre"])}
-    tables = {
-        p: evaluate_warnings(timecourses, summaries, run_ids=_profile_runs(df, p), estimators=None, manoeuvres=mans)
-        for p in profiles
-    }
-    tables = {p: t for p, t in tables.items() if not t.empty}
+    tables = {p: warnings[p] for p in profiles if p in warnings and not warnings[p].empty}
     if not tables:
         return lines + _alarm_fallback_lines(df)
     controlled = set(controlled_runs(summaries))
