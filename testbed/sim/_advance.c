@@ -259,21 +259,7 @@ static int *int_array(PyObject *s, const char *name, Py_ssize_t want, Py_ssize_t
     return a;
 }
 
-/* (x[0], ..., x[n-1]) as a new tuple of floats */
-static PyObject *float_tuple(const double *x, int n)
-{
-    PyObject *t = PyTuple_New(n);
-    if (t == NULL) return NULL;
-    for (int k = 0; k < n; k++) {
-        PyObject *f = PyFloat_FromDouble(x[k]);
-        if (f == NULL) {
-            Py_DECREF(t);
-            return NULL;
-        }
-        PyTuple_SET_ITEM(t, k, f);
-    }
-    return t;
-}
+/* float_tuple: _kernels.c, which includes this file */
 
 /* a b3LinkState as getLinkState(computeLinkVelocity=1) returns it: 8 tuples of floats */
 static PyObject *link_state_tuple(const struct b3LinkState *s)

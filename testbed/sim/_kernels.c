@@ -728,12 +728,12 @@ static PyObject *float_list(const double *x, Py_ssize_t n)
     return l;
 }
 
-/* (x[0], x[1], x[2]) as a new tuple of floats */
-static PyObject *tuple3(const double *x)
+/* (x[0], ..., x[n-1]) as a new tuple of floats */
+static PyObject *float_tuple(const double *x, int n)
 {
-    PyObject *t = PyTuple_New(3);
+    PyObject *t = PyTuple_New(n);
     if (t == NULL) return NULL;
-    for (int k = 0; k < 3; k++) {
+    for (int k = 0; k < n; k++) {
         PyObject *f = PyFloat_FromDouble(x[k]);
         if (f == NULL) {
             Py_DECREF(t);
@@ -743,6 +743,9 @@ static PyObject *tuple3(const double *x)
     }
     return t;
 }
+
+/* (x[0], x[1], x[2]) as a new tuple of floats */
+static PyObject *tuple3(const double *x) { return float_tuple(x, 3); }
 
 /* fn(body, link, (a, b, c), [(d, e, f),] world, client); 0, or -1 with fn's exception */
 static int call_bullet(PyObject *fn, PyObject *body, PyObject *link, const double *v, const double *pt,
