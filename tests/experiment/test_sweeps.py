@@ -131,6 +131,25 @@ def test_existing_campaign_files_keep_their_run_ids_and_configurations():
     assert a == b and a.rng().random() == b.rng().random()
 
 
+def test_every_shipped_campaign_file_loads_and_none_drives_a_tuning_run():
+    """Every file in campaigns/ parses (a held-out set is run rarely and would otherwise break unseen), and the
+    paper grid and the held-out sets share no run (manoeuvre, loading, speed, manoeuvre parameters) with the
+    tuning campaign, on which the estimators are fitted."""
+
+    def keys(c):
+        return {(r.manoeuvre, r.loading, float(r.speed_kmh), tuple(sorted(r.manoeuvre_params.items()))) for r in c.runs}
+
+    files = sorted((ROOT / "campaigns").glob("*.toml"))
+    assert len(files) >= 10
+    campaigns = {f.name: load_campaign(f) for f in files}
+    assert all(c.runs for c in campaigns.values())
+    tuning = keys(campaigns["tuning.toml"])
+    held_out = [n for n in campaigns if n == "paper.toml" or n.startswith("heldout")]
+    assert len(held_out) >= 5
+    for name in held_out:
+        assert not keys(campaigns[name]) & tuning, name
+
+
 # --- errors: one line naming the key --------------------------------------------------------------
 BAD = [
     (HEAD + LOADING.replace("r_z_m = 3.0", "r_z_m = 9.0") + GRID, "loading[0].r_z_m"),
