@@ -159,6 +159,11 @@ class PredictiveTuning:
     changes, which the plain rule held every other sample (a staircase whose rate alternates 0 and twice the
     real one), while their largest change of the one-sample change is 0.178 rad. 0: the plain rule (the merged
     version). Not fitted: a fix of that rule, measured on the tuning logs' sensor signals."""
+    steer_preview_hold: float = 0.0
+    """1: the prediction is the larger of two continuations of the steering over the horizon, the harmonic preview
+    and rate-and-hold (its rate extrapolated for ``steer_extrapolation_s``, then held): the driver may return the
+    wheel (a lane change) or hold it (a spiral's turn), and a lift either way is warned. 0: the harmonic preview
+    alone (or rate-and-hold alone with ``steer_frequency_hz`` = 0)."""
     steer_range_rad: float = 16.0
     """|δ_SW| above this is impossible (a heavy truck's steering wheel turns about ±2.5 turns, ±900°): rejected."""
     load_range_n: tuple[float, float] = (10000.0, 300000.0)
@@ -186,6 +191,7 @@ class PredictiveTuning:
             "steer_frequency_hz",
             "steer_frequency_observed",
             "confirm_steer_extrapolated",
+            "steer_preview_hold",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"PredictiveTuning.{name} must be >= 0, got {getattr(self, name)!r}")
@@ -318,6 +324,8 @@ class PredictiveLLT(AdaptiveLLT):
             m = (e_ramp if k <= n_ext else e_hold) @ m
             rows.append(self._c @ m[:4, :])
         h = np.array(rows)
+        if f_hz > 0 and pt.steer_preview_hold:  # and the rate-and-hold continuation beside it
+            h = np.vstack([h, self._horizon_for(0.0)])
         if len(self._horizon_cache) < 256:
             self._horizon_cache[f_hz] = h
         return h

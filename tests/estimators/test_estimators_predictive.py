@@ -321,3 +321,20 @@ def test_a_fast_steer_is_not_held_but_a_glitch_in_it_is():
     for r in bad:
         glitch.step(r)
     assert glitch.held_counts.get("steering_wheel_angle_rad", 0) == 1
+
+
+def test_the_both_ways_preview_predicts_the_larger_of_return_and_hold():
+    """``steer_preview_hold``: over the horizon the steering may return (the harmonic preview) or be held
+    (rate-and-hold); the prediction is the larger of the two. Fed the same rising steer, its ``llt_b_pred`` is at
+    least each single preview's and equals the larger one's (exactly: the same model, the same gain)."""
+    rows = _sine_steer_stream(amp=2.0, f_hz=0.2)
+    both = PredictiveLLT(P, predictive=PredictiveTuning(steer_preview_hold=1.0, gain_prior_weight=1e9))
+    harm = PredictiveLLT(P, predictive=PredictiveTuning(gain_prior_weight=1e9))
+    hold = PredictiveLLT(P, predictive=PredictiveTuning(steer_frequency_hz=0.0, gain_prior_weight=1e9))
+    differs = 0
+    for r in rows:
+        b, h1, h2 = (e.step(r).llt_b_pred for e in (both, harm, hold))
+        larger = h1 if abs(h1) >= abs(h2) else h2
+        assert b == pytest.approx(larger, abs=1e-12)
+        differs += abs(h1 - h2) > 0.01
+    assert differs > 5  # the two previews do differ on this steer
