@@ -40,9 +40,9 @@ import pandas as pd
 from estimators.base import STEERING_RATIO, sensor_sample
 from estimators.nominal import NominalParams
 from estimators.predictive_llt import PredictiveLLT, PredictiveTuning, steer_model
-from testbed.experiment.tuning import TuningRun, load_runs
+from testbed.experiment.tuning import TuningRun, first_fit_runs, load_runs
 
-__all__ = ["fit_yaw", "fit_trailer_lag", "predictions", "fit_gain", "warning_sweep", "choose", "main"]
+__all__ = ["fit_yaw", "fit_trailer_lag", "predictions", "fit_gain", "warning_sweep", "choose", "GRID_FOURTH", "main"]
 
 P = NominalParams()
 STRAIGHT_S = 0.8  # the runs start with 1 s of straight; its first 0.8 s give the offsets
@@ -268,17 +268,54 @@ GRID_PRIOR_WEIGHT = (3.0, 1.0)
 GRID_HORIZON_S = (1.5, 2.0)
 
 
+GRID_FOURTH = tuple(
+    {"steer_frequency_hz": f, "steer_preview_hold": hold, "gain_prior_weight": w, "horizon_s": hor}
+    for f, hold in ((0.0, 0.0), (0.1, 0.0), (0.15, 0.0), (0.1, 1.0), (0.15, 1.0), (0.2, 1.0))
+    for w in GRID_PRIOR_WEIGHT
+    for hor in GRID_HORIZON_S
+)
+"""The fourth round's stage 4 (docs/predictive_llt.md "Fourth round", the tuning campaign with its lifting
+spirals): rate-and-hold, the harmonic preview at 0.1 and 0.15 Hz, and both ways (``steer_preview_hold``) at 0.1,
+0.15 and 0.2 Hz, each at W 3 and 1 and horizons 1.5 and 2.0 s, on the first fit's model."""
+
+
+def _second_grid(pt0: PredictiveTuning) -> list[tuple[dict[str, float], PredictiveTuning]]:
+    out = []
+    for f in GRID_STEER_FREQUENCY_HZ:
+        for d in GRID_LANE_OFFSET_M:
+            for w in GRID_PRIOR_WEIGHT:
+                for hor in GRID_HORIZON_S:
+                    c = {"steer_frequency_hz": f, "steer_lane_offset_m": d, "gain_prior_weight": w, "horizon_s": hor}
+                    out.append((c, dataclasses.replace(pt0, **c)))
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python3 -m testbed.experiment.predictive_tuning", description=__doc__.split("\n\n")[0]
     )
     ap.add_argument("folder")
     ap.add_argument("--out", help="write the warning sweep of every candidate to this CSV")
+    ap.add_argument(
+        "--first-fit",
+        action="store_true",
+        help="stages 1-3 as the shipped model was fitted: on the 90 spiral and lane-change runs at their default "
+        "parameters (first_fit_runs), Table 2's roll damping, stage 3 with the rate-and-hold preview; "
+        "stage 4 still on every run",
+    )
+    ap.add_argument(
+        "--grid",
+        choices=("second", "fourth"),
+        default="second",
+        help="stage 4's candidates: the second round's (GRID_*) or the fourth round's (GRID_FOURTH)",
+    )
     args = ap.parse_args(argv)
     runs = load_runs(args.folder)
-    k_us, tau_a, e_r = fit_yaw(runs)
+    fit_runs = first_fit_runs(runs) if args.first_fit else runs
+    k_us, tau_a, e_r = fit_yaw(fit_runs)
     print(f"understeer_gradient_s2_per_m = {k_us}  tau_tractor_s = {tau_a}  (yaw-rate r.m.s. {e_r:.4f} rad/s)")
-    tau_b, c_scale, e_a = fit_trailer_lag(runs, k_us, tau_a)
+    scales = (1.0,) if args.first_fit else GRID_ROLL_DAMPING_SCALE
+    tau_b, c_scale, e_a = fit_trailer_lag(fit_runs, k_us, tau_a, scales)
     print(f"tau_trailer_s = {tau_b}  roll_damping_scale = {c_scale}  (trailer a_y r.m.s. {e_a:.3f} m/s^2)")
     pt0 = PredictiveTuning(
         understeer_gradient_s2_per_m=k_us,
@@ -287,27 +324,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         roll_damping_scale=c_scale,
         confirm_steer_extrapolated=1.0,
     )
-    g0 = fit_gain(predictions(runs, pt0))
+    pt3 = dataclasses.replace(pt0, steer_frequency_hz=0.0) if args.first_fit else pt0
+    g0 = fit_gain(predictions(fit_runs, pt3))
     print(f"gain = {g0}  (the learnt gain's prior)")
+    pt0 = dataclasses.replace(pt0, gain=g0)
+    if args.grid == "fourth":
+        grid = [(dict(c), dataclasses.replace(pt0, **c)) for c in GRID_FOURTH]
+    else:
+        grid = _second_grid(pt0)
     tables = []
-    grid = [
-        (f, d, w, hor)
-        for f in GRID_STEER_FREQUENCY_HZ
-        for d in GRID_LANE_OFFSET_M
-        for w in GRID_PRIOR_WEIGHT
-        for hor in GRID_HORIZON_S
-    ]
-    for f, d, w, hor in grid:
-        pt = dataclasses.replace(
-            pt0, gain=g0, gain_prior_weight=w, horizon_s=hor, steer_frequency_hz=f, steer_lane_offset_m=d
-        )
+    for c, pt in grid:
         t = warning_sweep(args.folder, runs, pt)
-        t.insert(0, "horizon_s", hor)
-        t.insert(0, "gain_prior_weight", w)
-        t.insert(0, "steer_lane_offset_m", d)
-        t.insert(0, "steer_frequency_hz", f)
+        for k, v in reversed(list(c.items())):
+            t.insert(0, k, v)
         tables.append(t)
-        print(f"  f = {f} Hz, D = {d:g} m, W = {w:g}, horizon {hor} s: {choose(t).iloc[0].to_dict()}", flush=True)
+        print(f"  {c}: {choose(t).iloc[0].to_dict()}", flush=True)
     table = pd.concat(tables, ignore_index=True)
     best = choose(table)
     print(best.head(5).to_string(index=False))

@@ -22,7 +22,7 @@ import dataclasses
 import itertools
 import math
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ import pandas as pd
 from estimators.adaptive_llt import LLT_A_FEATURES, LLT_B_FEATURES, PREDICTION_FEATURES, AdaptiveLLT, AdaptiveTuning
 from estimators.base import sensor_sample
 
-__all__ = ["TuningRun", "load_runs", "design", "fit", "main"]
+__all__ = ["TuningRun", "FIRST_FIT_MANOEUVRES", "first_fit_runs", "load_runs", "design", "fit", "main"]
 
 LIFT_LEVEL = 0.98
 """Samples with true |LLT_B| at or above this are left out (a wheel is off the ground)."""
@@ -43,6 +43,20 @@ class TuningRun:
     sensors: str
     manoeuvre: str
     samples: pd.DataFrame  # the sensor fields of /estimator_input, and llt_a_true, llt_b_true joined from /truth
+    manoeuvre_params: Mapping[str, object] = dataclasses.field(default_factory=dict)  # the run's overrides
+
+
+FIRST_FIT_MANOEUVRES = ("spiral", "dlc")
+"""The manoeuvres of the 90 runs the shipped coefficients were fitted on (``campaigns/tuning.toml``'s first two
+grids): the spiral and the lane change at their default parameters."""
+
+
+def first_fit_runs(runs: Sequence[TuningRun]) -> list[TuningRun]:
+    """The runs of the tuning campaign that the shipped defaults of ``adaptive_llt`` and ``predictive_llt``'s model
+    were fitted on: ``FIRST_FIT_MANOEUVRES`` with no manoeuvre parameter overridden. The grids added since (the
+    path-driven sine lane changes, the lifting spirals) override parameters and are left out, so a refit with
+    ``--first-fit`` reproduces the defaults on the whole campaign's folder."""
+    return [r for r in runs if r.manoeuvre in FIRST_FIT_MANOEUVRES and not r.manoeuvre_params]
 
 
 def load_runs(folder: str | Path) -> list[TuningRun]:
@@ -59,7 +73,7 @@ def load_runs(folder: str | Path) -> list[TuningRun]:
         truth = logged.samples.get("llt_b_true")
         if truth is None or not np.isfinite(truth.to_numpy(float)).any():
             raise SystemExit(f"error: {path} has no truth on /truth at the estimator samples: cannot fit on it")
-        runs.append(TuningRun(c.run_id, c.sensors, c.manoeuvre, logged.samples))
+        runs.append(TuningRun(c.run_id, c.sensors, c.manoeuvre, logged.samples, dict(c.manoeuvre_params or {})))
     if not runs:
         raise SystemExit(f"error: no run logs in {Path(folder, 'runs')}")
     return runs
@@ -235,8 +249,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python3 -m testbed.experiment.tuning", description=__doc__.split("\n\n")[0])
     ap.add_argument("folder", help="a campaign folder of campaigns/tuning.toml (runs/*.mcap)")
     ap.add_argument("--no-grid", action="store_true", help="keep the fifth-wheel values; fit the coefficients only")
+    ap.add_argument(
+        "--first-fit",
+        action="store_true",
+        help="fit on the 90 spiral and lane-change runs the shipped coefficients were fitted on (first_fit_runs)",
+    )
     args = ap.parse_args(argv)
-    fitted, report = fit(load_runs(args.folder), grid=not args.no_grid)
+    runs = load_runs(args.folder)
+    if args.first_fit:
+        runs = first_fit_runs(runs)
+    fitted, report = fit(runs, grid=not args.no_grid)
     for k, v in report.items():
         print(f"{k}: {v}")
     for f in (

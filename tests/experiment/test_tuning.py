@@ -62,3 +62,20 @@ def test_sigma_model_covers_a_known_gaussian_residual():
                 sds.append(sd)
     assert 0.85 <= float(np.mean(inside)) <= 0.95
     assert 0.03 <= float(np.mean(sds)) <= 0.07
+
+
+def test_the_first_fit_keeps_the_default_spirals_and_lane_changes_only():
+    """The shipped coefficients were fitted on the spiral and lane-change runs at their default parameters; the
+    grids added to campaigns/tuning.toml since (sine lane changes, lifting spirals) override parameters and must
+    not enter a refit made with --first-fit."""
+    from testbed.experiment.tuning import first_fit_runs
+
+    df = pd.DataFrame({"time_s": [0.0]})
+    runs = [
+        TuningRun("spiral-a", "ideal", "spiral", df),
+        TuningRun("dlc-a", "realistic", "dlc", df, {}),
+        TuningRun("spiral-a-yaw_rate_dps7", "ideal", "spiral", df, {"yaw_rate_dps": 7.0}),
+        TuningRun("sine_lane_change-a", "ideal", "sine_lane_change", df, {"amplitude_g": 0.25}),
+        TuningRun("iso3888_2-a", "ideal", "iso3888_2", df),
+    ]
+    assert [r.run_id for r in first_fit_runs(runs)] == ["spiral-a", "dlc-a"]

@@ -135,3 +135,16 @@ def test_the_choice_rule_takes_the_fewest_alarmed_runs_among_those_that_warn_eve
     assert best.iloc[0][["cand", "threshold", "alarmed"]].tolist() == ["ok", 0.9, 2]  # tie with ok2: grid order
     bad = best[~best["ok"]]["cand"].tolist()
     assert set(bad) == {"few_alarms_but_a_miss", "short_lead", "safe_run_alarms", "late_two_wheeling"}
+
+
+def test_the_fourth_rounds_grid_is_24_valid_candidates_with_each_preview_once_per_w_and_horizon():
+    """docs/predictive_llt.md "Fourth round": rate-and-hold, harmonic 0.1 / 0.15 Hz and both ways at 0.1 / 0.15 /
+    0.2 Hz, each at W 3 and 1 and horizons 1.5 and 2.0 s."""
+    from estimators.predictive_llt import PredictiveTuning
+    from testbed.experiment.predictive_tuning import GRID_FOURTH
+
+    assert len(GRID_FOURTH) == 24
+    previews = {(c["steer_frequency_hz"], c["steer_preview_hold"]) for c in GRID_FOURTH}
+    assert previews == {(0.0, 0.0), (0.1, 0.0), (0.15, 0.0), (0.1, 1.0), (0.15, 1.0), (0.2, 1.0)}
+    for c in GRID_FOURTH:
+        PredictiveTuning(**c)  # every candidate is a valid tuning
