@@ -33,6 +33,7 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -279,13 +280,18 @@ spirals): rate-and-hold, the harmonic preview at 0.1 and 0.15 Hz, and both ways 
 0.15 and 0.2 Hz, each at W 3 and 1 and horizons 1.5 and 2.0 s, on the first fit's model."""
 
 
-def _second_grid(pt0: PredictiveTuning) -> list[tuple[dict[str, float], PredictiveTuning]]:
+def _second_grid(pt0: PredictiveTuning) -> list[tuple[dict[str, Any], PredictiveTuning]]:
     out = []
     for f in GRID_STEER_FREQUENCY_HZ:
         for d in GRID_LANE_OFFSET_M:
             for w in GRID_PRIOR_WEIGHT:
                 for hor in GRID_HORIZON_S:
-                    c = {"steer_frequency_hz": f, "steer_lane_offset_m": d, "gain_prior_weight": w, "horizon_s": hor}
+                    c: dict[str, Any] = {
+                        "steer_frequency_hz": f,
+                        "steer_lane_offset_m": d,
+                        "gain_prior_weight": w,
+                        "horizon_s": hor,
+                    }
                     out.append((c, dataclasses.replace(pt0, **c)))
     return out
 
@@ -312,6 +318,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     runs = load_runs(args.folder)
     fit_runs = first_fit_runs(runs) if args.first_fit else runs
+    if not fit_runs:
+        raise SystemExit(f"error: --first-fit: no spiral or dlc run at default parameters in {args.folder}")
     k_us, tau_a, e_r = fit_yaw(fit_runs)
     print(f"understeer_gradient_s2_per_m = {k_us}  tau_tractor_s = {tau_a}  (yaw-rate r.m.s. {e_r:.4f} rad/s)")
     scales = (1.0,) if args.first_fit else GRID_ROLL_DAMPING_SCALE
@@ -329,7 +337,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"gain = {g0}  (the learnt gain's prior)")
     pt0 = dataclasses.replace(pt0, gain=g0)
     if args.grid == "fourth":
-        grid = [(dict(c), dataclasses.replace(pt0, **c)) for c in GRID_FOURTH]
+        grid: list[tuple[dict[str, Any], PredictiveTuning]] = []
+        for cand in GRID_FOURTH:
+            c4: dict[str, Any] = dict(cand)
+            grid.append((c4, dataclasses.replace(pt0, **c4)))
     else:
         grid = _second_grid(pt0)
     tables = []

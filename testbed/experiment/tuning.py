@@ -258,6 +258,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     runs = load_runs(args.folder)
     if args.first_fit:
         runs = first_fit_runs(runs)
+        if not runs:
+            raise SystemExit(f"error: --first-fit: no spiral or dlc run at default parameters in {args.folder}")
     fitted, report = fit(runs, grid=not args.no_grid)
     for k, v in report.items():
         print(f"{k}: {v}")

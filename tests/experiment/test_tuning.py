@@ -79,3 +79,16 @@ def test_the_first_fit_keeps_the_default_spirals_and_lane_changes_only():
         TuningRun("iso3888_2-a", "ideal", "iso3888_2", df),
     ]
     assert [r.run_id for r in first_fit_runs(runs)] == ["spiral-a", "dlc-a"]
+
+
+@pytest.mark.parametrize("module", ["testbed.experiment.tuning", "testbed.experiment.predictive_tuning"])
+def test_a_first_fit_on_a_folder_without_its_runs_is_refused_in_one_line(module, monkeypatch):
+    """--first-fit on a campaign folder holding no spiral or lane change at default parameters (a held-out set)
+    stops with one line naming the option, instead of fitting on nothing."""
+    import importlib
+
+    mod = importlib.import_module(module)
+    df = pd.DataFrame({"time_s": [0.0]})
+    monkeypatch.setattr(mod, "load_runs", lambda folder: [TuningRun("s", "ideal", "spiral", df, {"yaw_rate_dps": 5.0})])
+    with pytest.raises(SystemExit, match="--first-fit: no spiral or dlc run at default parameters in DIR"):
+        mod.main(["DIR", "--first-fit"])
