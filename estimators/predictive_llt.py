@@ -163,7 +163,9 @@ class PredictiveTuning:
     """1: the prediction is the larger of two continuations of the steering over the horizon, the harmonic preview
     and rate-and-hold (its rate extrapolated for ``steer_extrapolation_s``, then held): the driver may return the
     wheel (a lane change) or hold it (a spiral's turn), and a lift either way is warned. 0: the harmonic preview
-    alone (or rate-and-hold alone with ``steer_frequency_hz`` = 0)."""
+    alone (or rate-and-hold alone with ``steer_frequency_hz`` = 0). Tried in the fourth round on the tuning set
+    (docs/predictive_llt.md): it warns every lifting spiral >= 1 s ahead at theta = 0.99 but alarms in the
+    yaw-driven lane changes as rate-and-hold does (11 of 22 realistic runs without a lift, against 4): off."""
     steer_range_rad: float = 16.0
     """|δ_SW| above this is impossible (a heavy truck's steering wheel turns about ±2.5 turns, ±900°): rejected."""
     load_range_n: tuple[float, float] = (10000.0, 300000.0)
