@@ -16,10 +16,12 @@ invalid sample at the last valid output, 0 before the first), mean over the runs
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -35,7 +37,7 @@ from testbed.experiment.warning_eval import (
     event_occurrences,
 )
 
-__all__ = ["run_outputs", "per_run", "targets_table", "main"]
+__all__ = ["run_outputs", "per_run", "targets_table", "tuning_with", "main"]
 
 LEAD_TARGET_S = 1.0  # the warning's target: warned >= 1.0 s before the lift / the two-wheeling
 
@@ -112,6 +114,27 @@ def targets_table(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def tuning_with(settings: Sequence[str]) -> PredictiveTuning:
+    """``PredictiveTuning`` with ``NAME=VALUE`` settings (numbers) over its defaults; a setting that names no
+    field or whose value is not a number stops with one line naming it."""
+    default = PredictiveTuning()
+    names = {f.name for f in dataclasses.fields(default) if isinstance(getattr(default, f.name), float)}
+    values: dict[str, Any] = {}
+    for item in settings:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or name not in names:
+            raise SystemExit(f"error: --set {item!r}: expected NAME=VALUE, NAME a number field of PredictiveTuning")
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise SystemExit(f"error: --set {item!r}: {text!r} is not a number") from None
+    try:
+        return dataclasses.replace(default, **values)
+    except (ValueError, TypeError) as exc:
+        raise SystemExit(f"error: --set: {exc}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python3 -m testbed.experiment.warning_targets", description=__doc__.split("\n\n")[0]
@@ -119,15 +142,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("folder", help="a campaign folder (runs/*.mcap and runs/*.json)")
     ap.add_argument("--threshold", type=float, default=ALARM_THRESHOLD, help=f"θ (default {ALARM_THRESHOLD})")
     ap.add_argument("--out", help="write the per-run rows to this CSV")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a PredictiveTuning value other than the default (repeatable), e.g. --set horizon_s=2.0: the "
+        "figures of a variant the docs report (the fourth round's stage-4 winner: --set gain_prior_weight=1 "
+        "--set horizon_s=2.0 --threshold 0.86)",
+    )
     args = ap.parse_args(argv)
     from testbed.experiment.campaign.store import load_summaries
 
+    pt = tuning_with(args.set)
     runs = load_runs(args.folder)
     summaries = load_summaries(args.folder, [r.run_id for r in runs])
-    df = per_run(runs, summaries, args.threshold)
+    df = per_run(runs, summaries, args.threshold, pt)
     if args.out:
         df.to_csv(args.out, index=False)
-    print(f"{Path(args.folder).name}: predictive_llt, llt_b_pred at θ = {args.threshold}")
+    variant = f" ({', '.join(args.set)})" if args.set else ""
+    print(f"{Path(args.folder).name}: predictive_llt{variant}, llt_b_pred at θ = {args.threshold}")
     print(targets_table(df).to_string(index=False))
     return 0
 

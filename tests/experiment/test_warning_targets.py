@@ -148,3 +148,21 @@ def test_the_fourth_rounds_grid_is_24_valid_candidates_with_each_preview_once_pe
     assert previews == {(0.0, 0.0), (0.1, 0.0), (0.15, 0.0), (0.1, 1.0), (0.15, 1.0), (0.2, 1.0)}
     for c in GRID_FOURTH:
         PredictiveTuning(**c)  # every candidate is a valid tuning
+
+
+def test_a_variant_is_set_by_name_and_a_bad_setting_stops_in_one_line():
+    """``--set NAME=VALUE`` gives the docs' variants (the fourth round's winner) a command; a name that is no number
+    field, a value that is no number and an impossible value each stop with one line naming the setting."""
+    from testbed.experiment.warning_targets import tuning_with
+
+    pt = tuning_with(["gain_prior_weight=1", "horizon_s=2.0"])
+    assert (pt.gain_prior_weight, pt.horizon_s, pt.steer_frequency_hz) == (1.0, 2.0, 0.15)
+    for bad, msg in [
+        (["horizon=2"], "expected NAME=VALUE"),
+        (["load_range_n=5"], "expected NAME=VALUE"),  # a tuple field, not a number
+        (["horizon_s"], "expected NAME=VALUE"),
+        (["horizon_s=abc"], "'abc' is not a number"),
+        (["horizon_s=-1"], "horizon_s must be positive"),
+    ]:
+        with pytest.raises(SystemExit, match=msg):
+            tuning_with(bad)
