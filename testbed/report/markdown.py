@@ -69,14 +69,18 @@ def write_report(
     failed: Mapping[str, str] | None = None,
     estimator: str = PAPER_ESTIMATOR,
     summaries: Mapping[str, Mapping[str, Any]] | None = None,
+    warnings: pd.DataFrame | None = None,
 ) -> Path:
     """Write ``DIR/report.md``, ``DIR/report.html`` and ``DIR/figures/*.png``; return the path of ``report.md``.
 
     ``metrics``: the tidy table (``testbed.experiment.metrics.METRIC_COLUMNS``). ``timecourses``: run id →
     ``testbed.experiment.campaign.timecourse_frame`` table, for the time-course figures and the warning
     evaluation (optional). ``summaries``: run id → run summary (``testbed.experiment.campaign.load_summaries``),
-    for the warning events, the IMU ranges and the per-run index (optional). ``report.html`` is the same
-    report as one self-contained page (figures embedded); its per-run index links ``runs/<id>.mcap``.
+    for the warning events, the IMU ranges and the per-run index (optional). ``warnings``: the campaign's
+    warning table (``warning_eval.campaign_warnings`` of the same metrics, time courses and summaries, the rows
+    of ``warnings.csv``) when the caller has computed it: each profile's rows stand in for the sweep the report
+    would otherwise run again (optional). ``report.html`` is the same report as one self-contained page
+    (figures embedded); its per-run index links ``runs/<id>.mcap``.
     """
     out = Path(out_dir)
     blocks = report_blocks(
@@ -88,6 +92,7 @@ def write_report(
         failed=failed,
         estimator=estimator,
         summaries=summaries,
+        warnings=warnings,
     )
     path = out / "report.md"
     text = render_markdown(blocks)
@@ -107,8 +112,10 @@ def report_blocks(
     failed: Mapping[str, str] | None = None,
     estimator: str = PAPER_ESTIMATOR,
     summaries: Mapping[str, Mapping[str, Any]] | None = None,
+    warnings: pd.DataFrame | None = None,
 ) -> list[Block]:
-    """The report's blocks (``testbed.report.document``); writes its figures to ``DIR/figures``."""
+    """The report's blocks (``testbed.report.document``); writes its figures to ``DIR/figures``. ``warnings``: as
+    ``write_report``'s."""
     df = _check(metrics)
     out = Path(out_dir)
     figdir = out / "figures"
@@ -133,16 +140,20 @@ def report_blocks(
     # warning section all read it (about 1.5 s a profile on the paper campaign)
     runs = df.drop_duplicates("run_id")
     mans = {str(r): str(m) for r, m in zip(runs["run_id"], runs["manoeuvre"])}
-    warnings = {
-        p: evaluate_warnings(tcs, summaries, run_ids=_profile_runs(df, p), estimators=None, manoeuvres=mans)
-        for p in profiles
-    }
+    given = warnings if warnings is not None and "sensors" in warnings.columns else None
+    sweeps: dict[str, pd.DataFrame] = {}
+    for p in profiles:
+        if given is not None and (given["sensors"].astype(str) == p).any():
+            sweeps[p] = given[given["sensors"].astype(str) == p].drop(columns="sensors").reset_index(drop=True)
+        else:
+            ids = _profile_runs(df, p)
+            sweeps[p] = evaluate_warnings(tcs, summaries, run_ids=ids, estimators=None, manoeuvres=mans)
     blocks += _glance_section(
-        df, warnings=warnings if tcs else {}, estimators=estimators, profiles=profiles, figdir=figdir
+        df, warnings=sweeps if tcs else {}, estimators=estimators, profiles=profiles, figdir=figdir
     )
     blocks += _comparison_section(df, estimators=estimators, profiles=profiles, figdir=figdir)
     blocks += _rms_section(profile_view(df), estimators=estimators, profiles=profiles, figdir=figdir)
-    operating = {p: best_operating_points(warnings[p]) for p in (profiles if tcs and summaries else [])}
+    operating = {p: best_operating_points(sweeps[p]) for p in (profiles if tcs and summaries else [])}
     blocks += _timecourse_section(
         df,
         timecourses=tcs,
@@ -153,7 +164,7 @@ def report_blocks(
         operating=operating,
     )
     blocks += _warning_section(
-        df, warnings=warnings, summaries=summaries, estimators=estimators, profiles=profiles, figdir=figdir
+        df, warnings=sweeps, summaries=summaries, estimators=estimators, profiles=profiles, figdir=figdir
     )
     blocks += closed_loop_blocks(summaries, figdir)  # nothing without closed-loop runs
     blocks += _imu_section(df, summaries=summaries, sensors=sensors)

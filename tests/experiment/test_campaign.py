@@ -296,6 +296,46 @@ def test_run_then_rerun_skips_everything(tmp_path, fake_campaign):
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "metrics.csv"), m)
 
 
+def test_a_campaign_sweeps_the_warnings_once_and_reports_what_a_report_of_its_own_sweep_says(
+    tmp_path, fake_campaign, monkeypatch
+):
+    """The warning sweep (``evaluate_warnings``, once per sensor profile) is the campaign's: ``warnings.csv``'s
+    table is handed to the report, which ran the same sweep again before. The report is byte for byte the one
+    that sweeps for itself."""
+    import testbed.experiment.warning_eval as we
+    import testbed.report.markdown as md
+    from testbed.experiment.campaign.store import collect_metrics, load_summaries, load_timecourses
+
+    calls = []
+    real = we.evaluate_warnings
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs.get("run_ids"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(we, "evaluate_warnings", counting)
+    monkeypatch.setattr(md, "evaluate_warnings", counting)
+    out = tmp_path / "c"
+    _run(fake_campaign, out, report=True)
+    profiles = {r.sensors for r in fake_campaign.runs}
+    assert len(calls) == len(profiles)  # the code before swept twice: warnings.csv, then the report
+    calls.clear()
+    ids = fake_campaign.runs
+    own = tmp_path / "own"
+    own.mkdir()
+    (own / "runs").symlink_to(out / "runs")  # the per-run index links the logs it finds
+    md.write_report(
+        collect_metrics(out, ids),
+        own,
+        timecourses=load_timecourses(out, ids),
+        summaries=load_summaries(out, ids),
+        title=f"Campaign {fake_campaign.name}",
+        description=fake_campaign.description,
+        failed={},
+    )
+    assert len(calls) == len(profiles)  # without the table the report sweeps for itself
+    assert (own / "report.md").read_text() == (out / "report.md").read_text()
+
 def test_resume_reruns_half_written_runs(tmp_path, fake_campaign):
     _run(fake_campaign, tmp_path)
     runs = tmp_path / "runs"

@@ -15,6 +15,7 @@ import concurrent.futures as cf
 import hashlib
 import importlib
 import importlib.util
+import inspect
 import multiprocessing
 import os
 import signal
@@ -295,16 +296,26 @@ def _task_common(
 
 def _write_tables(
     out: Path, campaign: Campaign
-) -> tuple[pd.DataFrame, dict[str, pd.DataFrame], dict[str, dict[str, Any]]]:
+) -> tuple[pd.DataFrame, dict[str, pd.DataFrame], dict[str, dict[str, Any]], pd.DataFrame]:
     """Write ``metrics.csv`` and ``warnings.csv`` of the campaign's completed runs; return the metrics,
-    time courses and summaries they came from."""
+    time courses and summaries they came from, and the warning table."""
     metrics = collect_metrics(out, campaign.runs)
     _write_csv(out / METRICS_CSV, metrics)
     timecourses = load_timecourses(out, campaign.runs)
     summaries = load_summaries(out, campaign.runs)
-    _write_csv(out / WARNINGS_CSV, campaign_warnings(metrics, timecourses, summaries))
+    warnings = campaign_warnings(metrics, timecourses, summaries)
+    _write_csv(out / WARNINGS_CSV, warnings)
     write_closed_loop_csv(out, summaries)  # closed-loop runs against their twins (docs/closed_loop.md)
-    return metrics, timecourses, summaries
+    return metrics, timecourses, summaries, warnings
+
+
+def _takes(fn: Callable[..., Any], name: str) -> bool:
+    """Whether ``fn`` accepts the keyword ``name`` (a plug-in report function may not)."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == name or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
 
 
 def _stage_lines(campaign: Campaign, *, enabled: bool) -> Callable[[str], None]:
@@ -495,11 +506,13 @@ def _run_locked(
     stage = _stage_lines(campaign, enabled=progress)
     try:
         stage(f"scoring {len(campaign.runs)} runs: {METRICS_CSV}, {WARNINGS_CSV} ...")
-        metrics, timecourses, summaries = _write_tables(out, campaign)
+        metrics, timecourses, summaries, warnings = _write_tables(out, campaign)
         report_path = None
         if report:
             write_report = _resolve(report_fn, DEFAULT_REPORT_FN)
             stage("writing the report (figures, report.md, report.html) ...")
+            # the warning sweep once per campaign: the report reads warnings.csv's table (if it takes it)
+            extra = {"warnings": warnings} if _takes(write_report, "warnings") else {}
             report_path = write_report(
                 metrics,
                 out,
@@ -508,6 +521,7 @@ def _run_locked(
                 title=f"Campaign {campaign.name}",
                 description=campaign.description,
                 failed=dict(ledger.failed),
+                **extra,
             )
         stage(f"report stage done: {report_path or out / METRICS_CSV}")
     except OSError as exc:  # the tables or the report filled the disk: the runs are complete, a rerun redoes these
