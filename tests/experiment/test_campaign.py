@@ -336,6 +336,7 @@ def test_a_campaign_sweeps_the_warnings_once_and_reports_what_a_report_of_its_ow
     assert len(calls) == len(profiles)  # without the table the report sweeps for itself
     assert (own / "report.md").read_text() == (out / "report.md").read_text()
 
+
 def test_resume_reruns_half_written_runs(tmp_path, fake_campaign):
     _run(fake_campaign, tmp_path)
     runs = tmp_path / "runs"
