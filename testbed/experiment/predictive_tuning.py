@@ -43,7 +43,17 @@ from estimators.nominal import NominalParams
 from estimators.predictive_llt import PredictiveLLT, PredictiveTuning, steer_model
 from testbed.experiment.tuning import TuningRun, first_fit_runs, load_runs
 
-__all__ = ["fit_yaw", "fit_trailer_lag", "predictions", "fit_gain", "warning_sweep", "choose", "GRID_FOURTH", "main"]
+__all__ = [
+    "fit_yaw",
+    "fit_trailer_lag",
+    "predictions",
+    "fit_gain",
+    "warning_sweep",
+    "choose",
+    "GRID_SECOND",
+    "GRID_FOURTH",
+    "main",
+]
 
 P = NominalParams()
 STRAIGHT_S = 0.8  # the runs start with 1 s of straight; its first 0.8 s give the offsets
@@ -269,6 +279,16 @@ GRID_PRIOR_WEIGHT = (3.0, 1.0)
 GRID_HORIZON_S = (1.5, 2.0)
 
 
+GRID_SECOND = tuple(
+    {"steer_frequency_hz": f, "steer_lane_offset_m": d, "gain_prior_weight": w, "horizon_s": hor}
+    for f in GRID_STEER_FREQUENCY_HZ
+    for d in GRID_LANE_OFFSET_M
+    for w in GRID_PRIOR_WEIGHT
+    for hor in GRID_HORIZON_S
+)
+"""The second round's stage 4 (docs/predictive_llt.md "Second round"): the harmonic preview with and without the
+rate-driven frequency (D), at W 3 and 1 and horizons 1.5 and 2.0 s."""
+
 GRID_FOURTH = tuple(
     {"steer_frequency_hz": f, "steer_preview_hold": hold, "gain_prior_weight": w, "horizon_s": hor}
     for f, hold in ((0.0, 0.0), (0.1, 0.0), (0.15, 0.0), (0.1, 1.0), (0.15, 1.0), (0.2, 1.0))
@@ -278,22 +298,6 @@ GRID_FOURTH = tuple(
 """The fourth round's stage 4 (docs/predictive_llt.md "Fourth round", the tuning campaign with its lifting
 spirals): rate-and-hold, the harmonic preview at 0.1 and 0.15 Hz, and both ways (``steer_preview_hold``) at 0.1,
 0.15 and 0.2 Hz, each at W 3 and 1 and horizons 1.5 and 2.0 s, on the first fit's model."""
-
-
-def _second_grid(pt0: PredictiveTuning) -> list[tuple[dict[str, Any], PredictiveTuning]]:
-    out = []
-    for f in GRID_STEER_FREQUENCY_HZ:
-        for d in GRID_LANE_OFFSET_M:
-            for w in GRID_PRIOR_WEIGHT:
-                for hor in GRID_HORIZON_S:
-                    c: dict[str, Any] = {
-                        "steer_frequency_hz": f,
-                        "steer_lane_offset_m": d,
-                        "gain_prior_weight": w,
-                        "horizon_s": hor,
-                    }
-                    out.append((c, dataclasses.replace(pt0, **c)))
-    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -313,7 +317,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--grid",
         choices=("second", "fourth"),
         default="second",
-        help="stage 4's candidates: the second round's (GRID_*) or the fourth round's (GRID_FOURTH)",
+        help="stage 4's candidates: the second round's (GRID_SECOND) or the fourth round's (GRID_FOURTH)",
     )
     args = ap.parse_args(argv)
     runs = load_runs(args.folder)
@@ -336,16 +340,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     g0 = fit_gain(predictions(fit_runs, pt3))
     print(f"gain = {g0}  (the learnt gain's prior)")
     pt0 = dataclasses.replace(pt0, gain=g0)
-    if args.grid == "fourth":
-        grid: list[tuple[dict[str, Any], PredictiveTuning]] = []
-        for cand in GRID_FOURTH:
-            c4: dict[str, Any] = dict(cand)
-            grid.append((c4, dataclasses.replace(pt0, **c4)))
-    else:
-        grid = _second_grid(pt0)
+    grid: tuple[dict[str, Any], ...] = GRID_FOURTH if args.grid == "fourth" else GRID_SECOND
     tables = []
-    for c, pt in grid:
-        t = warning_sweep(args.folder, runs, pt)
+    for c in grid:
+        t = warning_sweep(args.folder, runs, dataclasses.replace(pt0, **c))
         for k, v in reversed(list(c.items())):
             t.insert(0, k, v)
         tables.append(t)

@@ -140,14 +140,16 @@ def report_blocks(
     # warning section all read it (about 1.5 s a profile on the paper campaign)
     runs = df.drop_duplicates("run_id")
     mans = {str(r): str(m) for r, m in zip(runs["run_id"], runs["manoeuvre"])}
-    given = warnings if warnings is not None and "sensors" in warnings.columns else None
-    sweeps: dict[str, pd.DataFrame] = {}
-    for p in profiles:
-        if given is not None and (given["sensors"].astype(str) == p).any():
-            sweeps[p] = given[given["sensors"].astype(str) == p].drop(columns="sensors").reset_index(drop=True)
-        else:
-            ids = _profile_runs(df, p)
-            sweeps[p] = evaluate_warnings(tcs, summaries, run_ids=ids, estimators=None, manoeuvres=mans)
+    given: dict[str, pd.DataFrame] = {}
+    if warnings is not None and "sensors" in warnings.columns:
+        for p, rows in warnings.groupby(warnings["sensors"].astype(str), sort=False):
+            given[str(p)] = rows.drop(columns="sensors").reset_index(drop=True)
+    sweeps = {
+        p: given[p]
+        if p in given
+        else evaluate_warnings(tcs, summaries, run_ids=_profile_runs(df, p), estimators=None, manoeuvres=mans)
+        for p in profiles
+    }
     blocks += _glance_section(
         df, warnings=sweeps if tcs else {}, estimators=estimators, profiles=profiles, figdir=figdir
     )

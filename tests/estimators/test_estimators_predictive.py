@@ -331,10 +331,11 @@ def test_the_both_ways_preview_predicts_the_larger_of_return_and_hold():
     both = PredictiveLLT(P, predictive=PredictiveTuning(steer_preview_hold=1.0, gain_prior_weight=1e9))
     harm = PredictiveLLT(P, predictive=PredictiveTuning(gain_prior_weight=1e9))
     hold = PredictiveLLT(P, predictive=PredictiveTuning(steer_frequency_hz=0.0, gain_prior_weight=1e9))
-    differs = 0
+    hold_wins = harm_wins = 0
     for r in rows:
         b, h1, h2 = (e.step(r).llt_b_pred for e in (both, harm, hold))
         larger = h1 if abs(h1) >= abs(h2) else h2
         assert b == pytest.approx(larger, abs=1e-12)
-        differs += abs(h1 - h2) > 0.01
-    assert differs > 5  # the two previews do differ on this steer
+        hold_wins += abs(h2) > abs(h1) + 0.01
+        harm_wins += abs(h1) > abs(h2) + 0.01
+    assert hold_wins > 2 and harm_wins > 2  # each continuation sets the prediction somewhere on this steer
