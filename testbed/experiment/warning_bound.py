@@ -1,0 +1,252 @@
+"""The warning's ceiling on a campaign: what a *perfect predictor* would score on its runs, on the warning
+evaluation's own rules, alone and with the one error no estimator on the trailer's accelerometer can remove.
+
+    python3 -m testbed.experiment.warning_bound reports/paper [--preview 2.0] [--budget 5]
+
+**The oracle.** At sample t it knows the true LLT_B over the next ``preview`` seconds and alarms when
+|LLT_B + e| reaches θ anywhere in [t, t + preview]: no predictor that looks ``preview`` ahead can alarm
+earlier for a true excursion, and none can alarm less in a run whose truth never reaches θ. Its alarms are
+scored exactly as ``testbed.experiment.warning_targets`` scores ``predictive_llt``'s (the events of the
+run's summary, ``HIT_WINDOW_S``, clearly safe = true max |LLT_B| < ``SAFE_LEVEL``).
+
+**The offset e.** The trailer's lateral accelerometer reads g sin φ_0 + b on a straight: a static roll (a
+lateral load offset, a real load transfer) and the sensor's bias b give the same reading, within a trip and
+with any number of further trailer sensors of the sample schema, so an estimator that reads a static offset
+reads k b of LLT_B that is not there. e = k b with b drawn from the run's sensor profile
+(``SENSOR_PROFILES[...].accel_bias_sigma_mps2``: 0 for ``ideal``, 0.05 m/s² for ``realistic``), ``draws``
+times per run (seeded), and k = ``adaptive_llt``'s static coefficient (1.202 LLT_B per m/s²; the truth's
+own static LLT_B per static a_y on the paper grid's offset loads is 0.98-1.13, larger for lighter trailers).
+Every figure with e is the mean over the draws: an expected count. Everything else of a realistic profile
+(noise, latency, the gyro bias, the unknown load) is left out: the ceiling is optimistic.
+
+Per (profile, manoeuvre, θ): the lifts warned ≥ 1 s ahead, the two-wheeling starts warned ≥ 1 s ahead, the
+runs without a lift that raise any alarm and the nuisance alarms in the clearly safe runs (the columns of
+``warning_targets``). ``ceiling`` picks, per (profile, manoeuvre), the θ that warns the most lifts ≥ 1 s
+ahead with at most ``budget`` runs without a lift alarming. Reads the truth of ``runs/<id>.llt.csv`` and the
+summaries; nothing here is an estimator and nothing is fitted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from estimators.adaptive_llt import LLT_B_FEATURES, AdaptiveTuning
+from testbed.experiment.warning_eval import (
+    HIT_WINDOW_S,
+    SAFE_LEVEL,
+    _score_events,
+    alarm_episodes,
+    controlled_runs,
+    event_occurrences,
+)
+from testbed.experiment.warning_targets import LEAD_TARGET_S
+from testbed.scenario.sensors import SENSOR_PROFILES
+
+__all__ = ["STATIC_LLT_PER_MPS2", "THETAS", "oracle_level", "score_oracle", "sweep", "ceiling", "main"]
+
+STATIC_LLT_PER_MPS2 = AdaptiveTuning().llt_b_coef[LLT_B_FEATURES.index("static")]
+"""k: the LLT_B read per m/s² of static lateral specific force (``adaptive_llt``'s fitted static term)."""
+
+THETAS = tuple(round(0.80 + 0.01 * i, 2) for i in range(21))
+"""θ of the sweep: 0.80 ... 1.00 (below 0.8 every run without a lift that is not clearly safe alarms)."""
+
+COLUMNS = (
+    "lifts",
+    "lifts_warned_1s",
+    "two_wheeling",
+    "two_wheeling_warned_1s",
+    "runs_without_lift",
+    "runs_without_lift_alarmed",
+    "safe_runs",
+    "nuisance_alarms_safe",
+)
+
+
+def oracle_level(truth: np.ndarray, offset: float, preview_n: int) -> np.ndarray:
+    """max |LLT_B + offset| over the samples [i, i + preview_n] of each sample i (beyond the log's end and at
+    a non-finite truth: 0, which raises no alarm)."""
+    a = np.abs(np.asarray(truth, dtype=float) + offset)
+    a = np.where(np.isfinite(a), a, 0.0)
+    if preview_n <= 0 or a.size == 0:
+        return a
+    padded = np.concatenate([a, np.zeros(preview_n)])
+    return np.lib.stride_tricks.sliding_window_view(padded, preview_n + 1).max(axis=1)
+
+
+def score_oracle(
+    time_s: np.ndarray,
+    truth: np.ndarray,
+    summary: Mapping[str, Any] | None,
+    offsets: Sequence[float],
+    preview_s: float,
+    thetas: Sequence[float] = THETAS,
+) -> np.ndarray:
+    """One run, mean over ``offsets``: per θ the ``COLUMNS`` (a run's lifts count its first lift, as
+    ``warning_targets`` does; its two-wheeling starts count every one)."""
+    t = np.asarray(time_s, dtype=float)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.1
+    n = int(round(preview_s / dt))
+    occ = event_occurrences(summary)
+    lift, tw = occ.get("trailer_wheel_lift", [])[:1], occ.get("two_wheeling_start", [])
+    peak = float((summary or {}).get("max_abs_llt_b_true", np.nanmax(np.abs(truth)) if truth.size else math.nan))
+    safe = bool(peak < SAFE_LEVEL)
+    out = np.zeros((len(thetas), len(COLUMNS)))
+    for e in offsets:
+        level = oracle_level(truth, e, n)
+        for i, th in enumerate(thetas):
+            episodes = alarm_episodes(t, level, th)
+            leads, _m, nuisance = _score_events(episodes, lift, HIT_WINDOW_S)
+            tw_leads, _m2, _n2 = _score_events(episodes, tw, HIT_WINDOW_S)
+            out[i] += (
+                len(lift),
+                sum(x >= LEAD_TARGET_S - 1e-9 for x in leads),
+                len(tw),
+                sum(x >= LEAD_TARGET_S - 1e-9 for x in tw_leads),
+                float(not lift),
+                float(not lift and bool(episodes)),
+                float(safe),
+                nuisance if safe else 0.0,
+            )
+    return out / max(len(offsets), 1)
+
+
+def sweep(
+    runs: Sequence[tuple[str, str, str, pd.DataFrame]],
+    summaries: Mapping[str, Mapping[str, Any]],
+    *,
+    preview_s: float = 2.0,
+    draws: int = 200,
+    seed: int = 0,
+    k: float = STATIC_LLT_PER_MPS2,
+    thetas: Sequence[float] = THETAS,
+) -> pd.DataFrame:
+    """The oracle's figures per (sensors, manoeuvre, θ) over ``runs`` ((run id, sensors, manoeuvre, time course)
+    with ``time_s`` and ``llt_b_true``), expected over ``draws`` bias draws per run where the profile has a
+    bias. An unknown profile stops with one line."""
+    rng = np.random.default_rng(seed)
+    acc: dict[tuple[str, str], np.ndarray] = {}
+    for rid, sensors, man, tc in sorted(runs, key=lambda r: r[0]):
+        prof = SENSOR_PROFILES.get(sensors)
+        if prof is None:
+            raise SystemExit(
+                f"error: run {rid}: unknown sensor profile {sensors!r}; known: {', '.join(SENSOR_PROFILES)}"
+            )
+        sigma = prof.accel_bias_sigma_mps2
+        offsets = [0.0] if sigma == 0 else list(k * sigma * rng.standard_normal(draws))
+        s = score_oracle(
+            tc["time_s"].to_numpy(float),
+            tc["llt_b_true"].to_numpy(float),
+            summaries.get(rid),
+            offsets,
+            preview_s,
+            thetas,
+        )
+        key = (sensors, man)
+        acc[key] = acc.get(key, 0.0) + s
+    rows = []
+    for (sensors, man), s in sorted(acc.items(), key=lambda kv: (kv[0][0] != "ideal", kv[0])):
+        for th, vals in zip(thetas, s):
+            rows.append({"sensors": sensors, "manoeuvre": man, "threshold": th, **dict(zip(COLUMNS, vals))})
+    return pd.DataFrame(rows, columns=["sensors", "manoeuvre", "threshold", *COLUMNS])
+
+
+def ceiling(table: pd.DataFrame, budget: float) -> pd.DataFrame:
+    """Per (sensors, manoeuvre): the θ with the most lifts warned ≥ 1 s ahead among those with at most ``budget``
+    runs without a lift alarming (ties: the higher θ); ``at_sweep_edge`` if it is the sweep's lowest or
+    highest θ; no row's θ if none meets the budget (``budget_met`` false, the θ with the fewest such runs)."""
+    rows = []
+    for (sensors, man), g in table.groupby(["sensors", "manoeuvre"], sort=False):
+        ok = g[g["runs_without_lift_alarmed"] <= budget + 1e-9]
+        met = not ok.empty
+        pick = (
+            ok.sort_values(["lifts_warned_1s", "threshold"], ascending=False).iloc[0]
+            if met
+            else g.sort_values(["runs_without_lift_alarmed", "threshold"], ascending=[True, False]).iloc[0]
+        )
+        lifts = float(pick["lifts"])
+        rows.append(
+            {
+                "sensors": sensors,
+                "manoeuvre": man,
+                "threshold": float(pick["threshold"]),
+                "budget_met": met,
+                "lifts": lifts,
+                "lifts_warned_1s": float(pick["lifts_warned_1s"]),
+                "lifts_warned_fraction": float(pick["lifts_warned_1s"]) / lifts if lifts else math.nan,
+                "runs_without_lift_alarmed": float(pick["runs_without_lift_alarmed"]),
+                "runs_without_lift": float(pick["runs_without_lift"]),
+                "at_sweep_edge": float(pick["threshold"]) in (float(g["threshold"].min()), float(g["threshold"].max())),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _campaign_runs(folder: str) -> tuple[list[tuple[str, str, str, pd.DataFrame]], dict[str, dict[str, Any]]]:
+    from testbed.experiment.campaign.store import load_summaries
+
+    ids = sorted(p.name[: -len(".json")] for p in Path(folder, "runs").glob("*.json"))
+    if not ids:
+        raise SystemExit(f"error: no run results (runs/*.json) in {folder}")
+    summaries = load_summaries(folder, ids)
+    for rid in controlled_runs(summaries):  # a controller acts on the warning: not the vehicle's own events
+        summaries.pop(rid, None)
+    runs = []
+    for rid, s in summaries.items():
+        path = Path(folder, "runs", f"{rid}.llt.csv")
+        if not path.is_file():
+            continue
+        try:
+            tc = pd.read_csv(path)[["time_s", "llt_b_true"]].astype(float)
+        except KeyError:
+            raise SystemExit(f"error: {path}: no time_s / llt_b_true columns") from None
+        except (ValueError, OSError, pd.errors.ParserError) as exc:
+            raise SystemExit(f"error: {path}: not a readable time course ({type(exc).__name__})") from None
+        cfg = s.get("config") or {}
+        runs.append((rid, str(cfg.get("sensors", "")), str(cfg.get("manoeuvre", "")), tc))
+    if not runs:
+        raise SystemExit(f"error: no run in {folder} has a time course with the truth (runs/<id>.llt.csv)")
+    return runs, summaries
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python3 -m testbed.experiment.warning_bound", description=__doc__.split("\n\n")[0]
+    )
+    ap.add_argument("folder", help="a campaign folder (runs/*.json and runs/*.llt.csv)")
+    ap.add_argument("--preview", type=float, default=2.0, help="the oracle's look-ahead, s (default 2.0)")
+    ap.add_argument("--budget", type=float, default=5.0, help="runs without a lift allowed to alarm (default 5)")
+    ap.add_argument("--draws", type=int, default=200, help="bias draws per run (default 200)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the bias draws (default 0)")
+    ap.add_argument(
+        "--k", type=float, default=STATIC_LLT_PER_MPS2, help=f"LLT_B per m/s² of bias (default {STATIC_LLT_PER_MPS2})"
+    )
+    ap.add_argument("--out", help="write the whole sweep to this CSV")
+    args = ap.parse_args(argv)
+    if not (math.isfinite(args.preview) and 0 <= args.preview <= HIT_WINDOW_S):
+        raise SystemExit(f"error: --preview {args.preview}: must be within 0 ... {HIT_WINDOW_S} s (the hit window)")
+    if args.draws < 1:
+        raise SystemExit(f"error: --draws {args.draws}: must be at least 1")
+    if not Path(args.folder).is_dir():
+        raise SystemExit(f"error: {args.folder}: no such campaign folder")
+    runs, summaries = _campaign_runs(args.folder)
+    table = sweep(runs, summaries, preview_s=args.preview, draws=args.draws, seed=args.seed, k=args.k)
+    if args.out:
+        table.to_csv(args.out, index=False)
+    print(
+        f"{Path(args.folder).name}: a perfect {args.preview:g} s predictor, plus k b of the trailer accelerometer's "
+        f"bias (k = {args.k:g}; expected over {args.draws} draws per run)"
+    )
+    print(ceiling(table, args.budget).to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
