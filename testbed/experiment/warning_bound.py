@@ -16,7 +16,9 @@ reads k b of LLT_B that is not there. e = k b with b drawn from the run's sensor
 (``SENSOR_PROFILES[...].accel_bias_sigma_mps2``: 0 for ``ideal``, 0.05 m/s² for ``realistic``), ``draws``
 times per run (seeded), and k = ``adaptive_llt``'s static coefficient (1.202 LLT_B per m/s²; the truth's
 own static LLT_B per static a_y on the paper grid's offset loads is 0.98-1.13, larger for lighter trailers).
-Every figure with e is the mean over the draws: an expected count. Everything else of a realistic profile
+Every figure with e is the mean over the draws: an expected count. ``--bias actual`` takes instead each run's own
+draw, which its configuration reproduces (``RunConfig.rng`` feeds ``SensorModel``'s first draws): the ceiling of
+exactly these runs. Everything else of a realistic profile
 (noise, latency, the gyro bias, the unknown load) is left out: the ceiling is optimistic.
 
 Per (profile, manoeuvre, θ): the lifts warned ≥ 1 s ahead, the two-wheeling starts warned ≥ 1 s ahead, the
@@ -32,6 +34,7 @@ import argparse
 import math
 import sys
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,12 +51,23 @@ from testbed.experiment.warning_eval import (
     event_occurrences,
 )
 from testbed.experiment.warning_targets import LEAD_TARGET_S
-from testbed.scenario.sensors import SENSOR_PROFILES
 
-__all__ = ["STATIC_LLT_PER_MPS2", "THETAS", "oracle_level", "score_oracle", "sweep", "ceiling", "main"]
+__all__ = [
+    "STATIC_LLT_PER_MPS2",
+    "THETAS",
+    "TruthRun",
+    "truth_run",
+    "oracle_level",
+    "score_oracle",
+    "sweep",
+    "ceiling",
+    "main",
+]
 
 STATIC_LLT_PER_MPS2 = AdaptiveTuning().llt_b_coef[LLT_B_FEATURES.index("static")]
 """k: the LLT_B read per m/s² of static lateral specific force (``adaptive_llt``'s fitted static term)."""
+
+BIAS_MODES = ("drawn", "actual")
 
 THETAS = tuple(round(0.80 + 0.01 * i, 2) for i in range(21))
 """θ of the sweep: 0.80 ... 1.00 (below 0.8 every run without a lift that is not clearly safe alarms)."""
@@ -68,6 +82,46 @@ COLUMNS = (
     "safe_runs",
     "nuisance_alarms_safe",
 )
+
+
+@dataclass(frozen=True)
+class TruthRun:
+    """What the ceiling needs of a run: its truth and its trailer accelerometer's lateral bias (σ of the profile it
+    is drawn from, and the run's own draw: nan where unknown)."""
+
+    run_id: str
+    sensors: str
+    manoeuvre: str
+    time_s: np.ndarray
+    llt_b_true: np.ndarray
+    bias_sigma_mps2: float
+    bias_mps2: float = math.nan
+
+
+def truth_run(run_id: str, summary: Mapping[str, Any], tc: pd.DataFrame) -> TruthRun:
+    """A ``TruthRun`` from a run's summary (its ``config``) and time course. The profile's σ and the run's own bias
+    come from its configuration (``sensor_params`` included); a configuration that does not load stops with one
+    line."""
+    from testbed.errors import ConfigError
+    from testbed.records.config import RunConfig
+    from testbed.scenario.sensors import SensorModel
+
+    cfg = summary.get("config") or {}
+    try:
+        config = RunConfig.from_dict(cfg)
+        profile = config.sensor_profile()
+        bias = float(SensorModel(profile, config.rng(), 1.0 / config.estimator_rate_hz).accel_bias_mps2[1])
+    except (ConfigError, TypeError, ValueError, KeyError) as exc:
+        raise SystemExit(f"error: run {run_id}: its configuration does not load: {exc}".splitlines()[0]) from None
+    return TruthRun(
+        run_id,
+        config.sensors,
+        config.manoeuvre,
+        tc["time_s"].to_numpy(float),
+        tc["llt_b_true"].to_numpy(float),
+        profile.accel_bias_sigma_mps2,
+        bias,
+    )
 
 
 def oracle_level(truth: np.ndarray, offset: float, preview_n: int) -> np.ndarray:
@@ -119,37 +173,32 @@ def score_oracle(
 
 
 def sweep(
-    runs: Sequence[tuple[str, str, str, pd.DataFrame]],
+    runs: Sequence[TruthRun],
     summaries: Mapping[str, Mapping[str, Any]],
     *,
+    bias: str = "drawn",
     preview_s: float = 2.0,
     draws: int = 200,
     seed: int = 0,
     k: float = STATIC_LLT_PER_MPS2,
     thetas: Sequence[float] = THETAS,
 ) -> pd.DataFrame:
-    """The oracle's figures per (sensors, manoeuvre, θ) over ``runs`` ((run id, sensors, manoeuvre, time course)
-    with ``time_s`` and ``llt_b_true``), expected over ``draws`` bias draws per run where the profile has a
-    bias. An unknown profile stops with one line."""
+    """The oracle's figures per (sensors, manoeuvre, θ) over ``runs``. ``bias="drawn"``: expected over ``draws``
+    seeded draws per run from its profile's σ (none where σ is 0); ``"actual"``: the run's own bias."""
+    if bias not in BIAS_MODES:
+        raise SystemExit(f"error: bias {bias!r}: expected one of {', '.join(BIAS_MODES)}")
     rng = np.random.default_rng(seed)
     acc: dict[tuple[str, str], np.ndarray] = {}
-    for rid, sensors, man, tc in sorted(runs, key=lambda r: r[0]):
-        prof = SENSOR_PROFILES.get(sensors)
-        if prof is None:
-            raise SystemExit(
-                f"error: run {rid}: unknown sensor profile {sensors!r}; known: {', '.join(SENSOR_PROFILES)}"
-            )
-        sigma = prof.accel_bias_sigma_mps2
-        offsets = [0.0] if sigma == 0 else list(k * sigma * rng.standard_normal(draws))
-        s = score_oracle(
-            tc["time_s"].to_numpy(float),
-            tc["llt_b_true"].to_numpy(float),
-            summaries.get(rid),
-            offsets,
-            preview_s,
-            thetas,
-        )
-        key = (sensors, man)
+    for run in sorted(runs, key=lambda r: r.run_id):
+        if bias == "actual":
+            if not math.isfinite(run.bias_mps2):
+                raise SystemExit(f"error: run {run.run_id}: its own accelerometer bias is not known")
+            offsets = [k * run.bias_mps2]
+        else:
+            sigma = run.bias_sigma_mps2
+            offsets = [0.0] if sigma == 0 else list(k * sigma * rng.standard_normal(draws))
+        s = score_oracle(run.time_s, run.llt_b_true, summaries.get(run.run_id), offsets, preview_s, thetas)
+        key = (run.sensors, run.manoeuvre)
         acc[key] = acc.get(key, 0.0) + s
     rows = []
     for (sensors, man), s in sorted(acc.items(), key=lambda kv: (kv[0][0] != "ideal", kv[0])):
@@ -189,7 +238,7 @@ def ceiling(table: pd.DataFrame, budget: float) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _campaign_runs(folder: str) -> tuple[list[tuple[str, str, str, pd.DataFrame]], dict[str, dict[str, Any]]]:
+def _campaign_runs(folder: str) -> tuple[list[TruthRun], dict[str, dict[str, Any]]]:
     from testbed.experiment.campaign.store import load_summaries
 
     ids = sorted(p.name[: -len(".json")] for p in Path(folder, "runs").glob("*.json"))
@@ -209,8 +258,7 @@ def _campaign_runs(folder: str) -> tuple[list[tuple[str, str, str, pd.DataFrame]
             raise SystemExit(f"error: {path}: no time_s / llt_b_true columns") from None
         except (ValueError, OSError, pd.errors.ParserError) as exc:
             raise SystemExit(f"error: {path}: not a readable time course ({type(exc).__name__})") from None
-        cfg = s.get("config") or {}
-        runs.append((rid, str(cfg.get("sensors", "")), str(cfg.get("manoeuvre", "")), tc))
+        runs.append(truth_run(rid, s, tc))
     if not runs:
         raise SystemExit(f"error: no run in {folder} has a time course with the truth (runs/<id>.llt.csv)")
     return runs, summaries
@@ -228,6 +276,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--k", type=float, default=STATIC_LLT_PER_MPS2, help=f"LLT_B per m/s² of bias (default {STATIC_LLT_PER_MPS2})"
     )
+    ap.add_argument(
+        "--bias",
+        choices=BIAS_MODES,
+        default="drawn",
+        help="drawn: expected over draws from each run's profile (default); actual: each run's own bias",
+    )
     ap.add_argument("--out", help="write the whole sweep to this CSV")
     args = ap.parse_args(argv)
     if not (math.isfinite(args.preview) and 0 <= args.preview <= HIT_WINDOW_S):
@@ -237,12 +291,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not Path(args.folder).is_dir():
         raise SystemExit(f"error: {args.folder}: no such campaign folder")
     runs, summaries = _campaign_runs(args.folder)
-    table = sweep(runs, summaries, preview_s=args.preview, draws=args.draws, seed=args.seed, k=args.k)
+    table = sweep(runs, summaries, bias=args.bias, preview_s=args.preview, draws=args.draws, seed=args.seed, k=args.k)
     if args.out:
         table.to_csv(args.out, index=False)
+    how = f"expected over {args.draws} draws per run" if args.bias == "drawn" else "each run's own bias"
     print(
         f"{Path(args.folder).name}: a perfect {args.preview:g} s predictor, plus k b of the trailer accelerometer's "
-        f"bias (k = {args.k:g}; expected over {args.draws} draws per run)"
+        f"bias (k = {args.k:g}; {how})"
     )
     print(ceiling(table, args.budget).to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     return 0

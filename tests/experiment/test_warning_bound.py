@@ -54,15 +54,21 @@ def test_the_expected_lifts_warned_follow_the_bias_distribution():
     """A lift at LLT_B = 1 held after it: a 2 s preview warns it ≥ 1 s ahead iff 1 + e ≥ θ, e = k b, b normal with
     the realistic σ: P = Φ((1 − θ) / (k σ)). With 4000 draws the mean is within 0.03 of it (4 standard errors)."""
     sigma = SENSOR_PROFILES["realistic"].accel_bias_sigma_mps2
-    runs = [("a", "realistic", "dlc", pd.DataFrame({"time_s": T, "llt_b_true": _ramp(1.0)}))]
+    runs = [wb.TruthRun("a", "realistic", "dlc", T, _ramp(1.0), sigma)]
     table = wb.sweep(runs, {"a": _lift()}, draws=4000, seed=3, thetas=(0.94, 1.0))
     for th, got in zip(table["threshold"], table["lifts_warned_1s"]):
         expected = 0.5 * (1.0 + math.erf((1.0 - th) / (wb.STATIC_LLT_PER_MPS2 * sigma) / math.sqrt(2.0)))
         assert got == pytest.approx(expected, abs=0.03)
     again = wb.sweep(runs, {"a": _lift()}, draws=4000, seed=3, thetas=(0.94, 1.0))
     pd.testing.assert_frame_equal(table, again)  # the same seed, the same numbers
-    ideal = wb.sweep([("a", "ideal", "dlc", runs[0][3])], {"a": _lift()}, thetas=(1.0,))
+    ideal = wb.sweep([wb.TruthRun("a", "ideal", "dlc", T, _ramp(1.0), 0.0)], {"a": _lift()}, thetas=(1.0,))
     assert ideal["lifts_warned_1s"].tolist() == [1.0]  # no bias: the truth reaches 1.0 ≥ θ
+    # the run's own bias: −0.01 m/s² (−0.012 of LLT_B) misses θ = 1.0 and warns at θ = 0.94
+    own = wb.TruthRun("a", "realistic", "dlc", T, _ramp(1.0), sigma, -0.01)
+    table = wb.sweep([own], {"a": _lift()}, bias="actual", thetas=(0.94, 1.0))
+    assert table["lifts_warned_1s"].tolist() == [1.0, 0.0]
+    with pytest.raises(SystemExit, match="its own accelerometer bias is not known"):
+        wb.sweep(runs, {"a": _lift()}, bias="actual")
 
 
 def test_the_ceiling_takes_the_most_lifts_within_the_budget_and_flags_the_edge():
@@ -92,7 +98,8 @@ def _folder(tmp_path, csv_text: str | None = None):
         ("lift", "ideal", _ramp(1.0), _lift()),
         ("calm", "ideal", _ramp(0.5), {"events": [], "max_abs_llt_b_true": 0.5}),
     ):
-        summary = {**summary, "config": {"sensors": sensors, "manoeuvre": "dlc", "controller": "none"}}
+        cfg = {"manoeuvre": "dlc", "loading": "full", "speed_kmh": 80, "sensors": sensors}
+        summary = {**summary, "config": cfg}
         (d / f"{rid}.json").write_text(json.dumps({"status": "ok", "summary": summary}))
         pd.DataFrame({"time_s": T, "llt_a_true": 0.0, "llt_b_true": truth}).to_csv(d / f"{rid}.llt.csv", index=False)
     if csv_text is not None:
@@ -108,6 +115,8 @@ def test_the_command_prints_the_ceiling_of_a_campaign_folder(tmp_path, capsys):
     table = pd.read_csv(out)
     assert len(table) == len(wb.THETAS) and table["lifts_warned_1s"].eq(1.0).all()
     assert table["runs_without_lift_alarmed"].eq(0.0).all()
+    assert wb.main([str(tmp_path), "--bias", "actual"]) == 0
+    assert "each run's own bias" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
@@ -131,7 +140,24 @@ def test_a_missing_folder_stops_with_one_line(tmp_path):
         wb.main([str(tmp_path / "nope")])
 
 
-def test_an_unknown_sensor_profile_stops_with_one_line():
-    runs = [("a", "noisy", "dlc", pd.DataFrame({"time_s": T, "llt_b_true": _ramp(1.0)}))]
-    with pytest.raises(SystemExit, match="run a: unknown sensor profile 'noisy'"):
-        wb.sweep(runs, {"a": _lift()})
+def test_a_runs_own_bias_is_the_one_its_configuration_draws():
+    """The realistic run's bias, rebuilt from its configuration, is the simulator's own draw (the same generator
+    as ``simulate`` gives ``SensorModel``), and an ideal run's is 0."""
+    from testbed.records.config import RunConfig
+    from testbed.scenario.sensors import SensorModel
+
+    cfg = {"manoeuvre": "dlc", "loading": "full", "speed_kmh": 80, "sensors": "realistic"}
+    config = RunConfig.from_dict(cfg)
+    drawn = SensorModel(config.sensor_profile(), config.rng(), 0.1).accel_bias_mps2[1]
+    tc = pd.DataFrame({"time_s": T, "llt_b_true": _ramp(1.0)})
+    run = wb.truth_run("r", {"config": config.to_dict()}, tc)
+    assert run.bias_mps2 == drawn != 0.0 and run.bias_sigma_mps2 == SENSOR_PROFILES["realistic"].accel_bias_sigma_mps2
+    ideal = wb.truth_run("i", {"config": {**config.to_dict(), "sensors": "ideal"}}, tc)
+    assert ideal.bias_mps2 == 0.0 and ideal.bias_sigma_mps2 == 0.0
+
+
+def test_a_configuration_that_does_not_load_stops_with_one_line():
+    tc = pd.DataFrame({"time_s": T, "llt_b_true": _ramp(1.0)})
+    with pytest.raises(SystemExit, match="run a: its configuration does not load") as exc:
+        wb.truth_run("a", {"config": {"manoeuvre": "dlc", "loading": "nope", "speed_kmh": 80}}, tc)
+    assert "\n" not in str(exc.value)
