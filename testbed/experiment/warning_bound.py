@@ -53,6 +53,7 @@ from testbed.experiment.warning_eval import (
 from testbed.experiment.warning_targets import LEAD_TARGET_S
 
 __all__ = [
+    "campaign_ceiling",
     "STATIC_LLT_PER_MPS2",
     "THETAS",
     "TruthRun",
@@ -73,6 +74,7 @@ THETAS = tuple(round(0.80 + 0.01 * i, 2) for i in range(21))
 """θ of the sweep: 0.80 ... 1.00 (below 0.8 every run without a lift that is not clearly safe alarms)."""
 
 COLUMNS = (
+    "runs",
     "lifts",
     "lifts_warned_1s",
     "two_wheeling",
@@ -100,8 +102,8 @@ class TruthRun:
 
 def truth_run(run_id: str, summary: Mapping[str, Any], tc: pd.DataFrame) -> TruthRun:
     """A ``TruthRun`` from a run's summary (its ``config``) and time course. The profile's σ and the run's own bias
-    come from its configuration (``sensor_params`` included); a configuration that does not load stops with one
-    line."""
+    come from its configuration (``sensor_params`` included); a configuration that does not load raises
+    ``ValueError`` naming the run (one line)."""
     from testbed.errors import ConfigError
     from testbed.records.config import RunConfig
     from testbed.scenario.sensors import SensorModel
@@ -112,7 +114,7 @@ def truth_run(run_id: str, summary: Mapping[str, Any], tc: pd.DataFrame) -> Trut
         profile = config.sensor_profile()
         bias = float(SensorModel(profile, config.rng(), 1.0 / config.estimator_rate_hz).accel_bias_mps2[1])
     except (ConfigError, TypeError, ValueError, KeyError) as exc:
-        raise SystemExit(f"error: run {run_id}: its configuration does not load: {exc}".splitlines()[0]) from None
+        raise ValueError(f"run {run_id}: its configuration does not load: {exc}".splitlines()[0]) from None
     return TruthRun(
         run_id,
         config.sensors,
@@ -160,6 +162,7 @@ def score_oracle(
             leads, _m, nuisance = _score_events(episodes, lift, HIT_WINDOW_S)
             tw_leads, _m2, _n2 = _score_events(episodes, tw, HIT_WINDOW_S)
             out[i] += (
+                1.0,
                 len(lift),
                 sum(x >= LEAD_TARGET_S - 1e-9 for x in leads),
                 len(tw),
@@ -207,13 +210,15 @@ def sweep(
     return pd.DataFrame(rows, columns=["sensors", "manoeuvre", "threshold", *COLUMNS])
 
 
-def ceiling(table: pd.DataFrame, budget: float) -> pd.DataFrame:
+def ceiling(table: pd.DataFrame, budget: float, *, per_run: bool = False) -> pd.DataFrame:
     """Per (sensors, manoeuvre): the θ with the most lifts warned ≥ 1 s ahead among those with at most ``budget``
-    runs without a lift alarming (ties: the higher θ); ``at_sweep_edge`` if it is the sweep's lowest or
-    highest θ; no row's θ if none meets the budget (``budget_met`` false, the θ with the fewest such runs)."""
+    runs without a lift alarming (``per_run``: ``budget`` per run of the manoeuvre; ties: the higher θ);
+    ``at_sweep_edge`` if it is the sweep's lowest θ (its highest, 1, is the largest |LLT_B| there is); if none
+    meets the budget, ``budget_met`` false and the θ with the fewest such runs."""
     rows = []
     for (sensors, man), g in table.groupby(["sensors", "manoeuvre"], sort=False):
-        ok = g[g["runs_without_lift_alarmed"] <= budget + 1e-9]
+        allowed = budget * float(g["runs"].iloc[0]) if per_run else budget
+        ok = g[g["runs_without_lift_alarmed"] <= allowed + 1e-9]
         met = not ok.empty
         pick = (
             ok.sort_values(["lifts_warned_1s", "threshold"], ascending=False).iloc[0]
@@ -227,15 +232,44 @@ def ceiling(table: pd.DataFrame, budget: float) -> pd.DataFrame:
                 "manoeuvre": man,
                 "threshold": float(pick["threshold"]),
                 "budget_met": met,
+                "runs": float(pick["runs"]),
                 "lifts": lifts,
                 "lifts_warned_1s": float(pick["lifts_warned_1s"]),
                 "lifts_warned_fraction": float(pick["lifts_warned_1s"]) / lifts if lifts else math.nan,
+                "two_wheeling": float(pick["two_wheeling"]),
+                "two_wheeling_warned_1s": float(pick["two_wheeling_warned_1s"]),
                 "runs_without_lift_alarmed": float(pick["runs_without_lift_alarmed"]),
                 "runs_without_lift": float(pick["runs_without_lift"]),
-                "at_sweep_edge": float(pick["threshold"]) in (float(g["threshold"].min()), float(g["threshold"].max())),
+                "at_sweep_edge": float(pick["threshold"]) == float(g["threshold"].min()),
             }
         )
     return pd.DataFrame(rows)
+
+
+def campaign_ceiling(
+    timecourses: Mapping[str, pd.DataFrame],
+    summaries: Mapping[str, Mapping[str, Any]] | None,
+    *,
+    budget_per_run: float,
+    preview_s: float = 2.0,
+) -> pd.DataFrame:
+    """The ceiling of a campaign's open-loop runs with each run's own bias (``ceiling`` at ``budget_per_run`` runs
+    alarming per run of the manoeuvre), for the report: a run without a summary, a time course with the truth or
+    a configuration that loads is left out. Empty if none is left."""
+    sums = dict(summaries or {})
+    controlled = set(controlled_runs(sums))
+    runs = []
+    for rid, s in sums.items():
+        tc = timecourses.get(rid)
+        if rid in controlled or tc is None or not {"time_s", "llt_b_true"} <= set(tc.columns):
+            continue
+        try:
+            runs.append(truth_run(rid, s, tc))
+        except ValueError:
+            continue
+    if not runs:
+        return pd.DataFrame()
+    return ceiling(sweep(runs, sums, bias="actual", preview_s=preview_s), budget_per_run, per_run=True)
 
 
 def _campaign_runs(folder: str) -> tuple[list[TruthRun], dict[str, dict[str, Any]]]:
@@ -258,7 +292,10 @@ def _campaign_runs(folder: str) -> tuple[list[TruthRun], dict[str, dict[str, Any
             raise SystemExit(f"error: {path}: no time_s / llt_b_true columns") from None
         except (ValueError, OSError, pd.errors.ParserError) as exc:
             raise SystemExit(f"error: {path}: not a readable time course ({type(exc).__name__})") from None
-        runs.append(truth_run(rid, s, tc))
+        try:
+            runs.append(truth_run(rid, s, tc))
+        except ValueError as exc:
+            raise SystemExit(f"error: {exc}") from None
     if not runs:
         raise SystemExit(f"error: no run in {folder} has a time course with the truth (runs/<id>.llt.csv)")
     return runs, summaries

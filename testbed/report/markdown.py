@@ -166,7 +166,13 @@ def report_blocks(
         operating=operating,
     )
     blocks += _warning_section(
-        df, warnings=sweeps, summaries=summaries, estimators=estimators, profiles=profiles, figdir=figdir
+        df,
+        warnings=sweeps,
+        timecourses=tcs,
+        summaries=summaries,
+        estimators=estimators,
+        profiles=profiles,
+        figdir=figdir,
     )
     blocks += closed_loop_blocks(summaries, figdir)  # nothing without closed-loop runs
     blocks += _imu_section(df, summaries=summaries, sensors=sensors)

@@ -10,6 +10,7 @@ from typing import Any
 
 import pandas as pd
 
+from testbed.experiment.warning_bound import STATIC_LLT_PER_MPS2, THETAS, campaign_ceiling
 from testbed.experiment.warning_eval import (
     EVENTS,
     HIT_WINDOW_S,
@@ -35,12 +36,14 @@ from testbed.report.views import (
 )
 
 REPORT_THRESHOLDS = (0.8, 0.9)
+CEILING_PREVIEW_S = 2.0  # the ceiling's look-ahead: a warning >= 1 s ahead of a lift needs more than 1 s
 
 
 def _warning_section(
     df: pd.DataFrame,
     *,
     warnings: Mapping[str, pd.DataFrame],
+    timecourses: Mapping[str, pd.DataFrame] | None = None,
     summaries: Mapping[str, Mapping[str, Any]] | None,
     estimators: Sequence[str],
     profiles: Sequence[str],
@@ -78,7 +81,73 @@ def _warning_section(
     )
     lines += _warning_figure_lines(df, tables=tables, estimators=estimators, figdir=figdir)
     lines += _warning_table_lines(tables, estimators=estimators)
+    lines += _ceiling_lines(timecourses or {}, summaries, profiles, _manoeuvres(df))
     return lines
+
+
+def _ceiling_lines(
+    timecourses: Mapping[str, pd.DataFrame],
+    summaries: Mapping[str, Mapping[str, Any]] | None,
+    profiles: Sequence[str],
+    manoeuvres: Sequence[str],
+) -> list[Block]:
+    """The ceiling of the campaign's runs (``testbed.experiment.warning_bound``, each run's own bias); nothing
+    without summaries and time courses."""
+    table = campaign_ceiling(
+        timecourses, summaries, budget_per_run=NUISANCE_BUDGET_PER_RUN, preview_s=CEILING_PREVIEW_S
+    )
+    if table.empty:
+        return []
+    rank = {p: i for i, p in enumerate(profiles)}
+    order = {m: i for i, m in enumerate(manoeuvres)}
+    table = table.assign(
+        _p=table["sensors"].map(lambda p: rank.get(p, len(rank))),
+        _m=table["manoeuvre"].map(lambda m: order.get(m, len(order))),
+    ).sort_values(["_p", "_m", "manoeuvre"], kind="stable")
+    counts = [
+        "runs",
+        "lifts",
+        "lifts_warned_1s",
+        "two_wheeling",
+        "two_wheeling_warned_1s",
+        "runs_without_lift",
+        "runs_without_lift_alarmed",
+    ]
+    table = table.assign(
+        **{c: table[c].round().astype(int) for c in counts},
+        threshold=table["threshold"].map(lambda v: f"{v:.2f}"),
+        budget_met=table["budget_met"].map(lambda b: "yes" if b else "**no**"),
+        at_sweep_edge=table["at_sweep_edge"].map(lambda b: "**yes**" if b else "no"),
+    )
+    return [
+        "\n### The ceiling: a perfect predictor on these runs\n",
+        f"`testbed.experiment.warning_bound`: a predictor that knows the true LLT_B {CEILING_PREVIEW_S:g} s ahead "
+        f"and alarms when abs(LLT_B + e) reaches θ anywhere in that window, scored by the rules above (θ from "
+        f"{min(THETAS):.2f} to {max(THETAS):.2f}). e is the load transfer that the run's own trailer-accelerometer "
+        f"bias b reads as a static offset, e = k b with k = {STATIC_LLT_PER_MPS2:g} per m/s² (none with `ideal` "
+        "sensors): on a straight no estimator on that accelerometer can tell b from a lateral load offset. Per "
+        "sensor profile and manoeuvre, the θ that warns the most first trailer-wheel lifts ≥ 1 s ahead with at "
+        f"most {NUISANCE_BUDGET_PER_RUN:g} runs without a lift alarming per run of the manoeuvre. Noise, latency "
+        "and the unknown load are left out: it is the best a perfect prediction does with the bias every estimator "
+        "on this accelerometer carries, not a bound on luck.\n",
+        Table(
+            table,
+            [
+                ("sensors", "sensors"),
+                ("manoeuvre", "manoeuvre"),
+                ("threshold", "θ"),
+                ("budget_met", "budget met"),
+                ("at_sweep_edge", "on sweep edge"),
+                ("runs", "runs"),
+                ("lifts", "lifts"),
+                ("lifts_warned_1s", "lifts warned ≥ 1 s"),
+                ("two_wheeling", "two-wheelings"),
+                ("two_wheeling_warned_1s", "two-wheelings warned ≥ 1 s"),
+                ("runs_without_lift", "runs without a lift"),
+                ("runs_without_lift_alarmed", "of them alarming"),
+            ],
+        ),
+    ]
 
 
 def _alarm_fallback_lines(df: pd.DataFrame) -> list[Block]:

@@ -77,6 +77,9 @@ def test_the_ceiling_takes_the_most_lifts_within_the_budget_and_flags_the_edge()
             "sensors": "ideal",
             "manoeuvre": "dlc",
             "threshold": th,
+            "runs": 30.0,
+            "two_wheeling": 0.0,
+            "two_wheeling_warned_1s": 0.0,
             "lifts": 10.0,
             "lifts_warned_1s": w,
             "runs_without_lift": 20.0,
@@ -87,8 +90,12 @@ def test_the_ceiling_takes_the_most_lifts_within_the_budget_and_flags_the_edge()
     c = wb.ceiling(pd.DataFrame(rows), budget=5).iloc[0]
     assert c["threshold"] == 0.95 and c["budget_met"] and not c["at_sweep_edge"]  # ties: the higher θ
     assert c["lifts_warned_fraction"] == pytest.approx(0.9)
+    assert wb.ceiling(pd.DataFrame(rows), budget=0.1, per_run=True).iloc[0]["threshold"] == 0.95  # 3 of 30 runs
+    assert wb.ceiling(pd.DataFrame(rows), budget=0.05, per_run=True).iloc[0]["threshold"] == 1.0  # 1.5 runs
     c = wb.ceiling(pd.DataFrame(rows), budget=-1).iloc[0]
-    assert not c["budget_met"] and c["threshold"] == 1.0 and c["at_sweep_edge"]
+    assert not c["budget_met"] and c["threshold"] == 1.0 and not c["at_sweep_edge"]  # 1: no higher θ exists
+    rows[0]["lifts_warned_1s"] = 10.5  # now the lowest θ wins, the sweep's edge
+    assert wb.ceiling(pd.DataFrame(rows), budget=10).iloc[0]["at_sweep_edge"]
 
 
 def _folder(tmp_path, csv_text: str | None = None):
@@ -158,6 +165,6 @@ def test_a_runs_own_bias_is_the_one_its_configuration_draws():
 
 def test_a_configuration_that_does_not_load_stops_with_one_line():
     tc = pd.DataFrame({"time_s": T, "llt_b_true": _ramp(1.0)})
-    with pytest.raises(SystemExit, match="run a: its configuration does not load") as exc:
+    with pytest.raises(ValueError, match="run a: its configuration does not load") as exc:
         wb.truth_run("a", {"config": {"manoeuvre": "dlc", "loading": "nope", "speed_kmh": 80}}, tc)
     assert "\n" not in str(exc.value)

@@ -276,6 +276,11 @@ def test_report_from_campaign_folder_has_warning_and_imu_sections(tmp_path):
     for name in figs:
         assert (tmp_path / "figures" / name).stat().st_size > 5000 and f"figures/{name}" in text
     assert "## Rollover warning" in text and "### Best operating point" in text
+    # the ceiling: a perfect 2 s predictor warns each manoeuvre's one lift (8.0 s, where the ramp reaches 1) and its
+    # two-wheeling (8.2 s) ≥ 1 s ahead at θ = 1.00, and none of the 3 runs without a lift (peaks 0.52, 0.60) alarms
+    ceiling = text[text.index("### The ceiling: a perfect predictor on these runs") :]
+    rows = [r for r in ceiling.splitlines() if r.startswith("| ideal |")][:2]
+    assert rows == [f"| ideal | {man} | 1.00 | yes | no | 4 | 1 | 1 | 1 | 1 | 3 | 0 |" for man in ("spiral", "dlc")]
     assert "### Warnings at θ = 0.8 and 0.9" in text
     # every estimator in the θ = 0.8 / 0.9 table, both thresholds
     sec = text.split("### Warnings at θ = 0.8 and 0.9")[1].split("## Trailer IMU")[0]

@@ -94,8 +94,9 @@ def test_html_says_what_report_md_says_and_escapes_text(report):
     assert [h for h in page.hrefs if h.startswith("#")] == [f"#s{i + 1}" for i in range(len(headings))]
     assert len(headings) == 8 and text.index("<nav>") < text.index("<h2")
     assert (
-        text.count("<table") == len(re.findall(r"^\|(?:---\|)+$", md, flags=re.M)) == 8
-    )  # every table of report.md: the first screen's per profile, compared, rollovers, best point, θ, IMU, runs
+        text.count("<table") == len(re.findall(r"^\|(?:---\|)+$", md, flags=re.M)) == 9
+    )  # every table of report.md: the first screen's per profile, compared, rollovers, best point, θ, the
+    # ceiling, IMU, runs
     # a run's error message and the title are text, never markup
     assert "<script>" not in text and "&lt;script&gt;alert(" in text and "&amp; more" in text
     assert "<title>HTML &lt;test&gt;</title>" in text
