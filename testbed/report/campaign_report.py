@@ -29,8 +29,9 @@ What it draws and computes (estimators.md, "What the paper reports"):
   signal (LLT_B solid, LLT_A dashed, a predicting estimator's LLT_B ahead, ``llt_b_pred``, dotted); tables
   (with sensors and manoeuvre columns) of each estimator's best operating point at the nuisance budget,
   flagged where it sits on the sweep's edge; the warned events, misses, nuisance alarms and lead times at
-  θ = 0.8 and 0.9. Without time
-  courses the older per-run alarm table from the metrics (``alarm_table``) stands in;
+  θ = 0.8 and 0.9; the ceiling (``testbed.experiment.warning_bound``): what a perfect 2 s predictor, carrying
+  only the load transfer its run's own trailer-accelerometer bias reads as a static offset, warns on these runs.
+  Without time courses the older per-run alarm table from the metrics (``alarm_table``) stands in;
 - the trailer IMU's ranges (``summary.imu_ranges``) per manoeuvre and speed next to the paper's
   (``imu_range_table``, ``PAPER_IMU_RANGES``);
 - a per-run index (``run_index``): run id, manoeuvre, loading, speed, sensors, a link to the log
