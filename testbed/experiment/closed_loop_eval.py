@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from testbed.records.config import OPEN_LOOP
+
 __all__ = [
     "CLOSED_LOOP_CSV",
     "SCORE_COLUMNS",
@@ -35,7 +37,6 @@ __all__ = [
 ]
 
 CLOSED_LOOP_CSV = "closed_loop.csv"
-OPEN_LOOP = "none"
 
 SCORE_COLUMNS = (
     ("controller", "controller"),
