@@ -21,6 +21,10 @@ draw, which its configuration reproduces (``RunConfig.rng`` feeds ``SensorModel`
 exactly these runs. Everything else of a realistic profile
 (noise, latency, the gyro bias, the unknown load) is left out: the ceiling is optimistic.
 
+**A gain error** (``--gain-sigma``): the oracle may also read g × LLT_B, g = 1 + σ_g N(0, 1) drawn per run, the
+error of an estimate whose gain depends on the load (``adaptive_llt``'s LLT_B runs 0.90-1.14 of the truth with
+the c.g. height): how well the estimate's gain must be known for the targets.
+
 Per (profile, manoeuvre, θ): the lifts warned ≥ 1 s ahead, the two-wheeling starts warned ≥ 1 s ahead, the
 runs without a lift that raise any alarm and the nuisance alarms in the clearly safe runs (the columns of
 ``warning_targets``). ``ceiling`` picks, per (profile, manoeuvre), the θ that warns the most lifts ≥ 1 s
@@ -144,9 +148,11 @@ def score_oracle(
     offsets: Sequence[float],
     preview_s: float,
     thetas: Sequence[float] = THETAS,
+    gains: Sequence[float] | None = None,
 ) -> np.ndarray:
-    """One run, mean over ``offsets``: per θ the ``COLUMNS`` (a run's lifts count its first lift, as
-    ``warning_targets`` does; its two-wheeling starts count every one)."""
+    """One run, mean over ``offsets`` (and the ``gains`` beside them: the oracle reads gain × LLT_B + offset; 1 if
+    not given): per θ the ``COLUMNS`` (a run's lifts count its first lift, as ``warning_targets`` does; its
+    two-wheeling starts count every one)."""
     t = np.asarray(time_s, dtype=float)
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.1
     n = int(round(preview_s / dt))
@@ -155,8 +161,12 @@ def score_oracle(
     peak = float((summary or {}).get("max_abs_llt_b_true", np.nanmax(np.abs(truth)) if truth.size else math.nan))
     safe = bool(peak < SAFE_LEVEL)
     out = np.zeros((len(thetas), len(COLUMNS)))
-    for e in offsets:
-        level = oracle_level(truth, e, n)
+    gs = [1.0] * len(offsets) if gains is None else list(gains)
+    if len(gs) != len(offsets):
+        raise ValueError(f"{len(gs)} gains for {len(offsets)} offsets")
+    truth = np.asarray(truth, dtype=float)
+    for e, g in zip(offsets, gs):
+        level = oracle_level(truth if g == 1.0 else g * truth, e, n)
         for i, th in enumerate(thetas):
             episodes = alarm_episodes(t, level, th)
             leads, _m, nuisance = _score_events(episodes, lift, HIT_WINDOW_S)
@@ -185,12 +195,19 @@ def sweep(
     seed: int = 0,
     k: float = STATIC_LLT_PER_MPS2,
     thetas: Sequence[float] = THETAS,
+    gain_sigma: float = 0.0,
 ) -> pd.DataFrame:
     """The oracle's figures per (sensors, manoeuvre, θ) over ``runs``. ``bias="drawn"``: expected over ``draws``
-    seeded draws per run from its profile's σ (none where σ is 0); ``"actual"``: the run's own bias."""
+    seeded draws per run from its profile's σ (none where σ is 0); ``"actual"``: the run's own bias.
+    ``gain_sigma`` > 0: the oracle also reads a run-long gain g = 1 + ``gain_sigma`` N(0, 1) on LLT_B, ``draws``
+    draws per run (an estimate whose gain depends on the load, as ``adaptive_llt``'s on the c.g. height), from a
+    generator of its own, so the bias draws stay those without it."""
     if bias not in BIAS_MODES:
         raise SystemExit(f"error: bias {bias!r}: expected one of {', '.join(BIAS_MODES)}")
+    if not (math.isfinite(gain_sigma) and gain_sigma >= 0):
+        raise SystemExit(f"error: gain sigma {gain_sigma!r}: must be a number >= 0")
     rng = np.random.default_rng(seed)
+    rng_gain = np.random.default_rng([seed, 1])
     acc: dict[tuple[str, str], np.ndarray] = {}
     for run in sorted(runs, key=lambda r: r.run_id):
         if bias == "actual":
@@ -200,7 +217,11 @@ def sweep(
         else:
             sigma = run.bias_sigma_mps2
             offsets = [0.0] if sigma == 0 else list(k * sigma * rng.standard_normal(draws))
-        s = score_oracle(run.time_s, run.llt_b_true, summaries.get(run.run_id), offsets, preview_s, thetas)
+        gains = None
+        if gain_sigma > 0:
+            gains = list(1.0 + gain_sigma * rng_gain.standard_normal(draws))
+            offsets = offsets * draws if len(offsets) == 1 else offsets
+        s = score_oracle(run.time_s, run.llt_b_true, summaries.get(run.run_id), offsets, preview_s, thetas, gains)
         key = (run.sensors, run.manoeuvre)
         acc[key] = acc.get(key, 0.0) + s
     rows = []
@@ -319,6 +340,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         default="drawn",
         help="drawn: expected over draws from each run's profile (default); actual: each run's own bias",
     )
+    ap.add_argument(
+        "--gain-sigma",
+        type=float,
+        default=0.0,
+        help="s.d. of a run-long gain error on LLT_B, drawn --draws times per run (default 0: none)",
+    )
     ap.add_argument("--out", help="write the whole sweep to this CSV")
     args = ap.parse_args(argv)
     if not (math.isfinite(args.preview) and 0 <= args.preview <= HIT_WINDOW_S):
@@ -328,10 +355,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not Path(args.folder).is_dir():
         raise SystemExit(f"error: {args.folder}: no such campaign folder")
     runs, summaries = _campaign_runs(args.folder)
-    table = sweep(runs, summaries, bias=args.bias, preview_s=args.preview, draws=args.draws, seed=args.seed, k=args.k)
+    table = sweep(
+        runs,
+        summaries,
+        bias=args.bias,
+        preview_s=args.preview,
+        draws=args.draws,
+        seed=args.seed,
+        k=args.k,
+        gain_sigma=args.gain_sigma,
+    )
     if args.out:
         table.to_csv(args.out, index=False)
     how = f"expected over {args.draws} draws per run" if args.bias == "drawn" else "each run's own bias"
+    if args.gain_sigma > 0:
+        how += f"; a gain error of s.d. {args.gain_sigma:g}, {args.draws} draws per run"
     print(
         f"{Path(args.folder).name}: a perfect {args.preview:g} s predictor, plus k b of the trailer accelerometer's "
         f"bias (k = {args.k:g}; {how})"

@@ -168,3 +168,20 @@ def test_a_configuration_that_does_not_load_stops_with_one_line():
     with pytest.raises(ValueError, match="run a: its configuration does not load") as exc:
         wb.truth_run("a", {"config": {"manoeuvre": "dlc", "loading": "nope", "speed_kmh": 80}}, tc)
     assert "\n" not in str(exc.value)
+
+
+def test_a_gain_error_warns_a_lift_as_often_as_its_distribution_says():
+    """The oracle reads g × LLT_B: a lift at LLT_B = 1 is warned iff g ≥ θ, P = Φ((1 − θ) / σ_g); 4000 draws: within
+    0.03. The bias draws stay those of the run without a gain error (their own generator)."""
+    runs = [wb.TruthRun("a", "ideal", "dlc", T, _ramp(1.0), 0.0)]
+    table = wb.sweep(runs, {"a": _lift()}, draws=4000, seed=1, thetas=(0.95,), gain_sigma=0.05)
+    expected = 0.5 * (1.0 + math.erf((1.0 - 0.95) / 0.05 / math.sqrt(2.0)))
+    assert table["lifts_warned_1s"].iloc[0] == pytest.approx(expected, abs=0.03)
+    sigma = SENSOR_PROFILES["realistic"].accel_bias_sigma_mps2
+    real = [wb.TruthRun("a", "realistic", "dlc", T, _ramp(1.0), sigma)]
+    alone = wb.sweep(real, {"a": _lift()}, draws=50, seed=1, thetas=(0.95,))
+    calm = [wb.TruthRun("c", "realistic", "dlc", T, _ramp(0.5), sigma)]
+    both = wb.sweep(real + calm, {"a": _lift()}, draws=50, seed=1, thetas=(0.95,), gain_sigma=1e-12)
+    assert both["lifts_warned_1s"].iloc[0] == alone["lifts_warned_1s"].iloc[0]  # the same bias draws
+    with pytest.raises(SystemExit, match="gain sigma -0.1: must be a number >= 0"):
+        wb.sweep(runs, {"a": _lift()}, gain_sigma=-0.1)
