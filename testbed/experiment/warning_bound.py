@@ -58,6 +58,7 @@ from testbed.experiment.warning_targets import LEAD_TARGET_S
 
 __all__ = [
     "campaign_ceiling",
+    "COLUMNS",
     "STATIC_LLT_PER_MPS2",
     "THETAS",
     "TruthRun",

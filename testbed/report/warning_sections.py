@@ -10,6 +10,7 @@ from typing import Any
 
 import pandas as pd
 
+from testbed.experiment.warning_bound import COLUMNS as CEILING_COLUMNS
 from testbed.experiment.warning_bound import STATIC_LLT_PER_MPS2, THETAS, campaign_ceiling
 from testbed.experiment.warning_eval import (
     EVENTS,
@@ -104,15 +105,7 @@ def _ceiling_lines(
         _p=table["sensors"].map(lambda p: rank.get(p, len(rank))),
         _m=table["manoeuvre"].map(lambda m: order.get(m, len(order))),
     ).sort_values(["_p", "_m", "manoeuvre"], kind="stable")
-    counts = [
-        "runs",
-        "lifts",
-        "lifts_warned_1s",
-        "two_wheeling",
-        "two_wheeling_warned_1s",
-        "runs_without_lift",
-        "runs_without_lift_alarmed",
-    ]
+    counts = [c for c in CEILING_COLUMNS if c in table.columns]  # whole runs and events: the runs' own bias
     table = table.assign(
         **{c: table[c].round().astype(int) for c in counts},
         threshold=table["threshold"].map(lambda v: f"{v:.2f}"),
