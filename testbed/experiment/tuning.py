@@ -44,6 +44,7 @@ class TuningRun:
     manoeuvre: str
     samples: pd.DataFrame  # the sensor fields of /estimator_input, and llt_a_true, llt_b_true joined from /truth
     manoeuvre_params: Mapping[str, object] = dataclasses.field(default_factory=dict)  # the run's overrides
+    loading: str = ""  # the run's loading (its name; a custom loading's too)
 
 
 FIRST_FIT_MANOEUVRES = ("spiral", "dlc")
@@ -73,7 +74,9 @@ def load_runs(folder: str | Path) -> list[TuningRun]:
         truth = logged.samples.get("llt_b_true")
         if truth is None or not np.isfinite(truth.to_numpy(float)).any():
             raise SystemExit(f"error: {path} has no truth on /truth at the estimator samples: cannot fit on it")
-        runs.append(TuningRun(c.run_id, c.sensors, c.manoeuvre, logged.samples, dict(c.manoeuvre_params or {})))
+        runs.append(
+            TuningRun(c.run_id, c.sensors, c.manoeuvre, logged.samples, dict(c.manoeuvre_params or {}), c.loading)
+        )
     if not runs:
         raise SystemExit(f"error: no run logs in {Path(folder, 'runs')}")
     return runs
