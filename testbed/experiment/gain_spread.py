@@ -9,7 +9,13 @@ each log's recorded sensor input, as ``llt-testbed replay`` does; the spiral and
 
 **The gain** of a run: the least-squares slope of the estimate's departure from its straight-line value on the
 truth's, over the samples whose true LLT_B departs by ``GAIN_RANGE`` (0.2 ... 0.97) from its own straight-line
-value (each the mean of the run's first ``N_STRAIGHT`` valid samples). 1: the estimate follows the truth's swing.
+value (each the mean of the run's first ``N_STRAIGHT`` valid samples), up to the first that departs by more or
+whose true |LLT_B| exceeds 0.97 (the lift comes after it). 1: the estimate follows the truth's swing.
+
+Beside ``adaptive_llt``'s, the gain of eq. 22 on the measured roll, 2 K_φs,r φ / (T F) + 2 z_r a / (g T) with the
+axle-load signal F and Table 2's values (``gain_eq22``: the roll integrated from ``adaptive_llt``'s bias-corrected
+roll rate; ``gain_eq22_raw``: from the raw gyro): a load transfer read off the suspension's deflection, which the
+c.g. height enters only through the roll itself.
 
 **The first steer's quantities** (what an estimator could know before the lift; from the steer's onset, the
 first sample with |a_y − a_y,0| > ``ONSET_MPS2``, from 3 samples before it, until |a_y − a_y,0| first reaches
@@ -42,6 +48,7 @@ import pandas as pd
 
 from estimators.adaptive_llt import AdaptiveLLT
 from estimators.base import sensor_sample
+from estimators.nominal import NominalParams
 from testbed.experiment.tuning import TuningRun, load_runs
 
 __all__ = ["GAIN_RANGE", "FEATURE_SETS", "run_gain", "gains", "fit", "apply_fit", "main"]
@@ -79,14 +86,18 @@ def run_gain(run: TuningRun) -> dict[str, float | str] | None:
                     f["roll_rate"],
                     f["static"],
                     float(rec.get("trailer_axle_load_n", math.nan)),
+                    float(rec["roll_rate_trailer_radps"]),
                 )
             )
     if len(rows) <= N_STRAIGHT:
         return None
-    t, b, truth, da, a_tr, p, static, load = (np.array(c, dtype=float) for c in zip(*rows))
+    t, b, truth, da, a_tr, p, static, load, p_raw = (np.array(c, dtype=float) for c in zip(*rows))
     dt = float(np.median(np.diff(t)))
     x, y = truth - truth[:N_STRAIGHT].mean(), b - b[:N_STRAIGHT].mean()
-    m = (np.abs(x) >= GAIN_RANGE[0]) & (np.abs(x) <= GAIN_RANGE[1])
+    # before the lift only: after it the roll runs on while the load transfer stays at 1 (or lands, or tips over)
+    beyond = np.flatnonzero((np.abs(x) > GAIN_RANGE[1]) | (np.abs(truth) > GAIN_RANGE[1]))
+    before = np.arange(len(x)) < (beyond[0] if beyond.size else len(x))
+    m = (np.abs(x) >= GAIN_RANGE[0]) & before
     on = np.flatnonzero(np.abs(da) > ONSET_MPS2)
     if m.sum() < 5 or not on.size:
         return None
@@ -98,12 +109,17 @@ def run_gain(run: TuningRun) -> dict[str, float | str] | None:
     roll = roll[sl] - roll[max(i0 - 3, 0)]
     rho = float((roll * da[sl]).sum() / (da[sl] ** 2).sum()) * 1000.0
     f_100kn = float(load[0]) / 1e5
+    eq22 = {
+        f"gain_eq22{suffix}": _slope(x[m], _eq22(da, rate, dt, float(load[0]))[m])
+        for suffix, rate in (("", p), ("_raw", p_raw))
+    }
     return {
         "run_id": run.run_id,
         "sensors": run.sensors,
         "manoeuvre": run.manoeuvre,
         "loading": run.loading,
-        "gain": float((x[m] * y[m]).sum() / (x[m] * x[m]).sum()),
+        "gain": _slope(x[m], y[m]),
+        **eq22,
         "r1": float((da[sl] * a_tr[sl]).sum() / (a_tr[sl] ** 2).sum()),
         "rho_mrad": rho,
         "axle_load_100kn": f_100kn,
@@ -111,6 +127,25 @@ def run_gain(run: TuningRun) -> dict[str, float | str] | None:
         "static_dir": float(static[0] * np.sign(da[i0])),
         "t_first_steer_s": float(t[i1] - t[i0]),
     }
+
+
+def _slope(x: np.ndarray, y: np.ndarray) -> float:
+    """The least-squares slope of y on x through the origin."""
+    return float((x * y).sum() / (x * x).sum())
+
+
+def _eq22(da: np.ndarray, rate: np.ndarray, dt: float, axle_load_n: float) -> np.ndarray:
+    """The LLT_B departure of eq. 22 on the measured roll: 2 K_φs,r φ / (T F) + 2 z_r a / (g T), φ the roll
+    integrated from ``rate`` since the first valid sample, a = a_y − a_y,0 − g φ the trailer's lateral
+    acceleration, F the axle-load signal (Table 2's where it is missing), Table 2's K_φs,r, T and z_r; less its
+    value over the first ``N_STRAIGHT`` samples."""
+    p = NominalParams()
+    f = axle_load_n if math.isfinite(axle_load_n) and axle_load_n > 0 else p.rear_load_static_n
+    phi = np.cumsum(rate * dt)
+    phi = phi - phi[0]
+    y = 2.0 * p.roll_stiffness_rear_nm_per_rad * phi / (p.track_m * f)
+    y = y + 2.0 * p.roll_axis_height_m * (da - p.g_mps2 * phi) / (p.g_mps2 * p.track_m)
+    return y - y[:N_STRAIGHT].mean()
 
 
 def gains(runs: Sequence[TuningRun]) -> pd.DataFrame:
@@ -158,8 +193,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise SystemExit(f"error: {args.folder}: no spiral or lane-change run with a swing of LLT_B to measure")
     print(f"{Path(args.folder).name}: adaptive_llt's per-run LLT_B gain against the truth")
     print(_spread(df, "gain").to_string(float_format=lambda x: f"{x:.3f}"))
+    for col, what in (("gain_eq22", "adaptive_llt's bias-corrected roll rate"), ("gain_eq22_raw", "the raw roll gyro")):
+        print(f"eq. 22 on the roll integrated from {what} and the axle load:")
+        print(_spread(df, col).to_string(float_format=lambda x: f"{x:.3f}"))
     print(
-        df.groupby(["sensors", "loading"])[["gain", "q", "axle_load_100kn"]]
+        df.groupby(["sensors", "loading"])[["gain", "gain_eq22", "gain_eq22_raw", "q"]]
         .mean()
         .to_string(float_format=lambda x: f"{x:.3f}")
     )

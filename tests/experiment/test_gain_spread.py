@@ -37,7 +37,7 @@ def _run(k: float) -> TuningRun:
     return TuningRun("dlc-synthetic", "ideal", "dlc", df, {}, "synthetic")
 
 
-@pytest.mark.parametrize("k", [0.8, 1.0, 1.6])
+@pytest.mark.parametrize("k", [0.8, 1.0, 1.25])
 def test_the_gain_is_the_estimates_swing_over_the_truths(k):
     g = gs.run_gain(_run(k))
     assert g is not None and g["gain"] == pytest.approx(1.0 / k, rel=1e-9)
@@ -83,3 +83,33 @@ def test_the_command_prints_the_spread_and_the_fits(monkeypatch, capsys, tmp_pat
     text = capsys.readouterr().out
     assert "per-run LLT_B gain" in text and "q, axle load" in text
     assert pd.read_csv(out)["gain"].to_numpy() == pytest.approx([1.25, 1.0, 0.8])
+
+
+def test_eq22_on_the_measured_roll_reads_the_suspension_law():
+    """eq. 22's departure on a known roll: 2 K_φs,r φ / (T F) + 2 z_r (a_y − g φ) / (g T), less its straight-line
+    value; at Table 2's axle load, a missing one reads as Table 2's."""
+    from estimators.nominal import NominalParams
+
+    p = NominalParams()
+    rate = np.r_[np.zeros(gs.N_STRAIGHT), np.full(10, 0.01)]  # 0.01 rad/s for 1 s
+    da = np.r_[np.zeros(gs.N_STRAIGHT), np.linspace(0.1, 1.0, 10)]
+    y = gs._eq22(da, rate, 0.1, p.rear_load_static_n)
+    phi = np.cumsum(rate * 0.1)
+    want = 2 * p.roll_stiffness_rear_nm_per_rad * phi / (p.track_m * p.rear_load_static_n)
+    want = want + 2 * p.roll_axis_height_m * (da - p.g_mps2 * phi) / (p.g_mps2 * p.track_m)
+    assert y == pytest.approx(want - want[: gs.N_STRAIGHT].mean(), abs=1e-12)
+    assert gs._eq22(da, rate, 0.1, float("nan")) == pytest.approx(y, abs=1e-12)
+    half = gs._eq22(da, rate, 0.1, 2 * p.rear_load_static_n)  # twice the load: half the suspension's share
+    assert half[-1] < y[-1]
+
+
+def test_the_gain_stops_at_the_lift():
+    """Samples after the truth first exceeds 0.97 (the lift) do not count: a truth that jumps to 1 and a roll that
+    runs on afterwards leave the gain of the swing before."""
+    run = _run(1.0)
+    before = gs.run_gain(run)
+    tr = run.samples["llt_b_true"].to_numpy().copy()
+    tr[-5:] = 1.0
+    run.samples["llt_b_true"] = tr
+    after = gs.run_gain(run)
+    assert before is not None and after is not None and after["gain"] == pytest.approx(before["gain"], rel=1e-3)
