@@ -49,9 +49,14 @@ import pandas as pd
 from estimators.adaptive_llt import AdaptiveLLT
 from estimators.base import sensor_sample
 from estimators.nominal import NominalParams
+from estimators.predictive_llt import PredictiveTuning, steer_model
 from testbed.experiment.tuning import TuningRun, load_runs
 
 __all__ = ["GAIN_RANGE", "FEATURE_SETS", "run_gain", "gains", "fit", "apply_fit", "main"]
+
+_P = NominalParams()
+_EQ22 = steer_model(_P, PredictiveTuning())[2]
+"""Eq. 22's row of ``predictive_llt``'s model, on [a_A, a_B, φ, φ̇]: 2 z_r / (g T) on a_B, 2 K_φs,r / (T F) on φ."""
 
 GAIN_RANGE = (0.2, 0.97)
 N_STRAIGHT = 5
@@ -139,12 +144,10 @@ def _eq22(da: np.ndarray, rate: np.ndarray, dt: float, axle_load_n: float) -> np
     integrated from ``rate`` since the first valid sample, a = a_y − a_y,0 − g φ the trailer's lateral
     acceleration, F the axle-load signal (Table 2's where it is missing), Table 2's K_φs,r, T and z_r; less its
     value over the first ``N_STRAIGHT`` samples."""
-    p = NominalParams()
-    f = axle_load_n if math.isfinite(axle_load_n) and axle_load_n > 0 else p.rear_load_static_n
+    f = axle_load_n if math.isfinite(axle_load_n) and axle_load_n > 0 else _P.rear_load_static_n
     phi = np.cumsum(rate * dt)
     phi = phi - phi[0]
-    y = 2.0 * p.roll_stiffness_rear_nm_per_rad * phi / (p.track_m * f)
-    y = y + 2.0 * p.roll_axis_height_m * (da - p.g_mps2 * phi) / (p.g_mps2 * p.track_m)
+    y = _EQ22[2] * (_P.rear_load_static_n / f) * phi + _EQ22[1] * (da - _P.g_mps2 * phi)
     return y - y[:N_STRAIGHT].mean()
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,7 +54,7 @@ from testbed.experiment.warning_eval import (
     controlled_runs,
     event_occurrences,
 )
-from testbed.experiment.warning_targets import LEAD_TARGET_S
+from testbed.experiment.warning_targets import warned_ahead
 
 __all__ = [
     "campaign_ceiling",
@@ -63,6 +63,7 @@ __all__ = [
     "THETAS",
     "TruthRun",
     "truth_run",
+    "truth_runs",
     "oracle_level",
     "score_oracle",
     "sweep",
@@ -159,8 +160,12 @@ def score_oracle(
     n = int(round(preview_s / dt))
     occ = event_occurrences(summary)
     lift, tw = occ.get("trailer_wheel_lift", [])[:1], occ.get("two_wheeling_start", [])
-    peak = float((summary or {}).get("max_abs_llt_b_true", np.nanmax(np.abs(truth)) if truth.size else math.nan))
-    safe = bool(peak < SAFE_LEVEL)
+    peak = (summary or {}).get("max_abs_llt_b_true")
+    if peak is None:  # an old summary: the time course's own peak (no finite truth: not clearly safe)
+        finite = np.abs(np.asarray(truth, dtype=float))
+        finite = finite[np.isfinite(finite)]
+        peak = float(finite.max()) if finite.size else math.nan
+    safe = bool(float(peak) < SAFE_LEVEL)
     out = np.zeros((len(thetas), len(COLUMNS)))
     gs = [1.0] * len(offsets) if gains is None else list(gains)
     if len(gs) != len(offsets):
@@ -175,9 +180,9 @@ def score_oracle(
             out[i] += (
                 1.0,
                 len(lift),
-                sum(x >= LEAD_TARGET_S - 1e-9 for x in leads),
+                warned_ahead(leads),
                 len(tw),
-                sum(x >= LEAD_TARGET_S - 1e-9 for x in tw_leads),
+                warned_ahead(tw_leads),
                 float(not lift),
                 float(not lift and bool(episodes)),
                 float(safe),
@@ -268,6 +273,30 @@ def ceiling(table: pd.DataFrame, budget: float, *, per_run: bool = False) -> pd.
     return pd.DataFrame(rows)
 
 
+def truth_runs(
+    summaries: Mapping[str, Mapping[str, Any]] | None,
+    timecourse: Callable[[str], pd.DataFrame | None],
+    *,
+    strict: bool,
+) -> list[TruthRun]:
+    """A ``TruthRun`` of every open-loop run of ``summaries`` whose ``timecourse(run id)`` has the truth (a
+    controller acts on the warning, so a closed-loop run's events are not the vehicle's own). A configuration that
+    does not load raises its ``ValueError`` with ``strict``, else leaves the run out."""
+    sums = dict(summaries or {})
+    controlled = set(controlled_runs(sums))
+    runs = []
+    for rid, s in sums.items():
+        tc = None if rid in controlled else timecourse(rid)
+        if tc is None or not {"time_s", "llt_b_true"} <= set(tc.columns):
+            continue
+        try:
+            runs.append(truth_run(rid, s, tc))
+        except ValueError:
+            if strict:
+                raise
+    return runs
+
+
 def campaign_ceiling(
     timecourses: Mapping[str, pd.DataFrame],
     summaries: Mapping[str, Mapping[str, Any]] | None,
@@ -278,20 +307,23 @@ def campaign_ceiling(
     """The ceiling of a campaign's open-loop runs with each run's own bias (``ceiling`` at ``budget_per_run`` runs
     alarming per run of the manoeuvre), for the report: a run without a summary, a time course with the truth or
     a configuration that loads is left out. Empty if none is left."""
-    sums = dict(summaries or {})
-    controlled = set(controlled_runs(sums))
-    runs = []
-    for rid, s in sums.items():
-        tc = timecourses.get(rid)
-        if rid in controlled or tc is None or not {"time_s", "llt_b_true"} <= set(tc.columns):
-            continue
-        try:
-            runs.append(truth_run(rid, s, tc))
-        except ValueError:
-            continue
+    runs = truth_runs(summaries, timecourses.get, strict=False)
     if not runs:
         return pd.DataFrame()
-    return ceiling(sweep(runs, sums, bias="actual", preview_s=preview_s), budget_per_run, per_run=True)
+    return ceiling(sweep(runs, dict(summaries or {}), bias="actual", preview_s=preview_s), budget_per_run, per_run=True)
+
+
+def _read_truth(path: Path) -> pd.DataFrame | None:
+    """``time_s`` and ``llt_b_true`` of a run's time course (None without the file); a damaged one stops with one
+    line naming it."""
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_csv(path)[["time_s", "llt_b_true"]].astype(float)
+    except KeyError:
+        raise SystemExit(f"error: {path}: no time_s / llt_b_true columns") from None
+    except (ValueError, OSError, pd.errors.ParserError) as exc:
+        raise SystemExit(f"error: {path}: not a readable time course ({type(exc).__name__})") from None
 
 
 def _campaign_runs(folder: str) -> tuple[list[TruthRun], dict[str, dict[str, Any]]]:
@@ -301,23 +333,10 @@ def _campaign_runs(folder: str) -> tuple[list[TruthRun], dict[str, dict[str, Any
     if not ids:
         raise SystemExit(f"error: no run results (runs/*.json) in {folder}")
     summaries = load_summaries(folder, ids)
-    for rid in controlled_runs(summaries):  # a controller acts on the warning: not the vehicle's own events
-        summaries.pop(rid, None)
-    runs = []
-    for rid, s in summaries.items():
-        path = Path(folder, "runs", f"{rid}.llt.csv")
-        if not path.is_file():
-            continue
-        try:
-            tc = pd.read_csv(path)[["time_s", "llt_b_true"]].astype(float)
-        except KeyError:
-            raise SystemExit(f"error: {path}: no time_s / llt_b_true columns") from None
-        except (ValueError, OSError, pd.errors.ParserError) as exc:
-            raise SystemExit(f"error: {path}: not a readable time course ({type(exc).__name__})") from None
-        try:
-            runs.append(truth_run(rid, s, tc))
-        except ValueError as exc:
-            raise SystemExit(f"error: {exc}") from None
+    try:
+        runs = truth_runs(summaries, lambda rid: _read_truth(Path(folder, "runs", f"{rid}.llt.csv")), strict=True)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     if not runs:
         raise SystemExit(f"error: no run in {folder} has a time course with the truth (runs/<id>.llt.csv)")
     return runs, summaries

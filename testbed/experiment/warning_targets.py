@@ -37,9 +37,14 @@ from testbed.experiment.warning_eval import (
     event_occurrences,
 )
 
-__all__ = ["run_outputs", "per_run", "targets_table", "tuning_with", "main"]
+__all__ = ["LEAD_TARGET_S", "warned_ahead", "run_outputs", "per_run", "targets_table", "tuning_with", "main"]
 
 LEAD_TARGET_S = 1.0  # the warning's target: warned >= 1.0 s before the lift / the two-wheeling
+
+
+def warned_ahead(leads: Sequence[float]) -> int:
+    """How many of the warned events' ``leads`` (s) meet the target, ≥ ``LEAD_TARGET_S`` (to 1e-9 s)."""
+    return sum(x >= LEAD_TARGET_S - 1e-9 for x in leads)
 
 
 def run_outputs(run: TuningRun, pt: PredictiveTuning | None = None) -> dict[str, np.ndarray]:
@@ -96,11 +101,11 @@ def targets_table(df: pd.DataFrame) -> pd.DataFrame:
                 "manoeuvre": man,
                 "runs": len(g),
                 "lifts": int(g["trailer_wheel_lift_n"].sum()),
-                "lifts_warned_1s": sum(x >= LEAD_TARGET_S - 1e-9 for x in leads),
+                "lifts_warned_1s": warned_ahead(leads),
                 "lead_min_s": min(leads) if leads else math.nan,
                 "lead_median_s": float(np.median(leads)) if leads else math.nan,
                 "two_wheeling": int(g["two_wheeling_start_n"].sum()),
-                "two_wheeling_warned_1s": sum(x >= LEAD_TARGET_S - 1e-9 for x in tw),
+                "two_wheeling_warned_1s": warned_ahead(tw),
                 "rollovers": int(g["rollover_n"].sum()),
                 "rollovers_warned": len(ro),
                 "rollover_lead_min_s": min(ro) if ro else math.nan,

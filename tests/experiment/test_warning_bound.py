@@ -177,11 +177,14 @@ def test_a_gain_error_warns_a_lift_as_often_as_its_distribution_says():
     table = wb.sweep(runs, {"a": _lift()}, draws=4000, seed=1, thetas=(0.95,), gain_sigma=0.05)
     expected = 0.5 * (1.0 + math.erf((1.0 - 0.95) / 0.05 / math.sqrt(2.0)))
     assert table["lifts_warned_1s"].iloc[0] == pytest.approx(expected, abs=0.03)
+    # run b (its own row: another manoeuvre) draws its biases after run a's gains: with one generator for both,
+    # its draws would move, and so would its figures at some θ of the sweep
     sigma = SENSOR_PROFILES["realistic"].accel_bias_sigma_mps2
-    real = [wb.TruthRun("a", "realistic", "dlc", T, _ramp(1.0), sigma)]
-    alone = wb.sweep(real, {"a": _lift()}, draws=50, seed=1, thetas=(0.95,))
-    calm = [wb.TruthRun("c", "realistic", "dlc", T, _ramp(0.5), sigma)]
-    both = wb.sweep(real + calm, {"a": _lift()}, draws=50, seed=1, thetas=(0.95,), gain_sigma=1e-12)
-    assert both["lifts_warned_1s"].iloc[0] == alone["lifts_warned_1s"].iloc[0]  # the same bias draws
+    real = [wb.TruthRun(r, "realistic", m, T, _ramp(1.0), sigma) for r, m in (("a", "dlc"), ("b", "spiral"))]
+    lifts = {"a": _lift(), "b": _lift()}
+    alone = wb.sweep(real, lifts, draws=50, seed=1)
+    both = wb.sweep(real, lifts, draws=50, seed=1, gain_sigma=1e-12)
+    b_alone, b_both = (t[t["manoeuvre"] == "spiral"].reset_index(drop=True) for t in (alone, both))
+    pd.testing.assert_frame_equal(b_both, b_alone)  # the same bias draws
     with pytest.raises(SystemExit, match="gain sigma -0.1: must be a number >= 0"):
         wb.sweep(runs, {"a": _lift()}, gain_sigma=-0.1)
