@@ -36,6 +36,7 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "jsonable",
     "AUTO_DURATION",
+    "SETTLE_S",
     "auto_duration_s",
     "LOADING_KEYS",
     "VEHICLE_PARAM_KEYS",
@@ -70,6 +71,16 @@ DT_S_MIN = 1e-5
 (1e-12) is a typo that would simulate for days."""
 
 AUTO_DURATION = "auto"
+
+SETTLE_S = 8.0
+"""The default unrecorded straight at speed before t = 0 (s): long enough that every loading of Table 1 and of the
+tuning set has settled into its static roll when the recording starts. Measured at 40 km/h, where an offset
+load settles slowest (the tyres' lateral damping falls with speed): after 2 s the ``leftward`` trailer still
+rolls at 1.64 °/s at t = 0 and its mean roll rate over the first recorded second is 14.7 mrad/s, after 4 s
+1.8 mrad/s, after 6 s 0.12 mrad/s, after 8 s 0.06 mrad/s, below the realistic roll gyro's white noise on a
+one-second mean (0.17 mrad/s). An estimator calibrates on that first second's straight, as a truck does on the
+road's straights: a trailer still swinging into its static roll is not the straight driving it calibrates on
+(``docs/conventions.md``). The first versions used 2 s."""
 """``duration_s = "auto"``: each run lasts ``testbed.scenario.manoeuvres.run_duration_s`` (the whole manoeuvre plus
 2 s, at least the paper's 15 s)."""
 
@@ -119,7 +130,7 @@ class RunConfig:
     speed_kmh: float
     duration_s: float = AUTO_DURATION  # type: ignore[assignment]  # "auto" becomes its float at construction
     dt_s: float = 0.001
-    settle_s: float = 2.0
+    settle_s: float = SETTLE_S
     sensors: str = "ideal"
     estimators: tuple[str, ...] = DEFAULT_ESTIMATORS
     seed: int = 0

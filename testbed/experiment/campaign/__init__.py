@@ -17,7 +17,7 @@ the key)::
     [run]                              # optional: every other RunConfig field, for every run
     duration_s = "auto"                # or seconds; "auto": the whole manoeuvre + 2 s, at least 15 s
     dt_s = 0.001
-    settle_s = 2.0
+    settle_s = 8.0
     estimators = ["kamnik2003", "static_ay", "roll_plane_kf"]
     output_rate_hz = 100.0
     estimator_rate_hz = 10.0
