@@ -166,6 +166,29 @@ class PredictiveTuning:
     alone (or rate-and-hold alone with ``steer_frequency_hz`` = 0). Tried in the fourth round on the tuning set
     (docs/predictive_llt.md): it warns every lifting spiral >= 1 s ahead at theta = 0.99 but alarms in the
     yaw-driven lane changes as rate-and-hold does (11 of 22 realistic runs without a lift, against 4): off."""
+    roll_gain_correction: float = 0.0
+    """1: the **measured-roll gain**. ``adaptive_llt``'s LLT_B departs from its straight-line value with a
+    per-run gain error of s.d. 0.08 (the c.g. height its quasi-static model cannot see), which the warning's
+    prediction inherits. Eq. 22 on the roll the gyro measures, y = 2 K_φs,r φ / (T F) + 2 z_r (a_y − a_y,0 − g φ)
+    / (g T) with F the axle-load signal, reads the suspension's moment instead and needs no c.g. height (its
+    ratio to the true departure is ``roll_gain_kappa`` within 0.02 with an exact gyro). The roll φ is the raw
+    gyro integrated from the first sample, less its mean on the straights and less the gyro bias measured there
+    (the mean roll rate of the straight samples, which ``adaptive_llt`` calibrates on: the straight must be a
+    settled one). The ratio α of the departure D to y is learnt online by least squares, α = (W / κ + Σ D y) /
+    (W + Σ y²) over the samples off the straight with ``roll_gain_learn_llt`` ≤ |D| < ``gain_learn_max_llt``,
+    W = ``roll_gain_prior_weight``, and the prediction starts from the straight-line value plus D / (κ α) instead
+    of ``adaptive_llt``'s LLT_B (the learnt steer gain G is then learnt on that too). ``llt_b`` itself is left
+    as ``adaptive_llt``'s. 0: off (the merged version)."""
+    roll_gain_kappa: float = 1.0
+    """κ, the ratio of eq. 22 on the measured roll to the true LLT_B departure (fitted on the tuning campaign)."""
+    roll_gain_prior_weight: float = 1.0
+    """W, the weight of α's prior 1 / κ in units of Σ y² (a 1 s stretch at y = 0.3 gives 0.9)."""
+    roll_gain_learn_llt: float = 0.2
+    """Departures |D| below this do not teach α (the ratio of two small numbers; not fitted: gain_spread's range)."""
+    roll_gain_range: tuple[float, float] = (0.6, 1.6)
+    """The correction 1 / (κ α) is held in this range (a gyro or axle-load signal gone wrong cannot blow it up)."""
+    roll_gain_min_straight: int = 5
+    """Straight samples needed before the gyro bias counts as measured (half a second at 10 Hz)."""
     steer_range_rad: float = 16.0
     """|δ_SW| above this is impossible (a heavy truck's steering wheel turns about ±2.5 turns, ±900°): rejected."""
     load_range_n: tuple[float, float] = (10000.0, 300000.0)
@@ -185,6 +208,7 @@ class PredictiveTuning:
             "confirm_steer_rad",
             "gain_prior_weight",
             "roll_damping_scale",
+            "roll_gain_kappa",
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"PredictiveTuning.{name} must be positive, got {getattr(self, name)!r}")
@@ -194,9 +218,21 @@ class PredictiveTuning:
             "steer_frequency_observed",
             "confirm_steer_extrapolated",
             "steer_preview_hold",
+            "roll_gain_correction",
+            "roll_gain_prior_weight",
+            "roll_gain_learn_llt",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"PredictiveTuning.{name} must be >= 0, got {getattr(self, name)!r}")
+        lo, hi = self.roll_gain_range
+        if not 0 < lo <= 1 <= hi:
+            raise ValueError(
+                f"PredictiveTuning.roll_gain_range must satisfy 0 < lo <= 1 <= hi, got {self.roll_gain_range!r}"
+            )
+        if self.roll_gain_min_straight < 1:
+            raise ValueError(
+                f"PredictiveTuning.roll_gain_min_straight must be >= 1, got {self.roll_gain_min_straight!r}"
+            )
 
 
 def steady_state_ay(v_mps: float, delta_rad: float, wheelbase_m: float, understeer: float) -> float:
@@ -419,6 +455,15 @@ class PredictiveLLT(AdaptiveLLT):
         self._f_obs = math.nan
         self._f_obs_t = -math.inf
         self.preview_frequency_hz = self.predictive.steer_frequency_hz
+        self._roll_int = 0.0  # the raw gyro integrated since the first sample (rad)
+        self._roll_rate_raw = math.nan  # the last confirmed raw roll rate (rad/s)
+        self._rs = np.zeros(4)  # straight samples: n, Σ p, Σ roll_int, Σ t
+        self._sdy = 0.0
+        self._syy_roll = 0.0
+        self.roll_gain_alpha = 1.0 / self.predictive.roll_gain_kappa
+        self.roll_gain_scale = 1.0
+        self.measured_roll_llt = math.nan
+        self.roll_gyro_bias_radps = math.nan
 
     def _transition(self, dt: float) -> np.ndarray:
         e = self._step_cache.get(dt)
@@ -434,6 +479,12 @@ class PredictiveLLT(AdaptiveLLT):
         pt, p = self.predictive, self.params
         straight = self._cal.n > n_straight
         dt = self._dt_last
+        if pt.roll_gain_correction:  # the raw gyro integrated on every sample (a gap bridged by the held rate)
+            pr = self.features.get("roll_rate", math.nan) + float(self._x[1]) if self.features else math.nan
+            if math.isfinite(pr):
+                self._roll_rate_raw = pr
+            if math.isfinite(self._roll_rate_raw):
+                self._roll_int += self._roll_rate_raw * dt
 
         sw = _number(sample, "steering_wheel_angle_rad", self.name)
         if not (math.isfinite(sw) and abs(sw) <= pt.steer_range_rad):
@@ -498,7 +549,9 @@ class PredictiveLLT(AdaptiveLLT):
         if straight:
             self._b_sum += llt_b
             self._b_n += 1
-        elif self._b_n and est.llt_b_valid and abs(llt_b) < pt.gain_learn_max_llt:
+        if pt.roll_gain_correction and self._b_n:
+            llt_b = self._roll_corrected(float(sample["time_s"]), llt_b, straight, est.llt_b_valid)
+        if not straight and self._b_n and est.llt_b_valid and abs(llt_b) < pt.gain_learn_max_llt:
             yf = f_load * y0
             self._sxy += (llt_b - self._b_sum / self._b_n) * yf
             self._syy += yf * yf
@@ -518,6 +571,35 @@ class PredictiveLLT(AdaptiveLLT):
             pred = max(-1.0, min(1.0, pred))
         self.steer_pred = pred
         return dataclasses.replace(est, llt_b_pred=pred, llt_b_pred_valid=est.llt_b_valid)
+
+    def _roll_corrected(self, t: float, llt_b: float, straight: bool, valid: bool) -> float:
+        """The LLT_B the prediction starts from with the measured-roll gain (``roll_gain_correction``): the
+        straight-line value plus ``adaptive_llt``'s departure over κ α (α learnt against eq. 22 on the gyro's roll)."""
+        pt, p = self.predictive, self.params
+        rs = self._rs
+        if straight and math.isfinite(self._roll_rate_raw):
+            rs += (1.0, self._roll_rate_raw, self._roll_int, t)
+        b0 = self._b_sum / self._b_n
+        d = llt_b - b0
+        if rs[0] < pt.roll_gain_min_straight:
+            return llt_b
+        n = rs[0]
+        bias = rs[1] / n
+        self.roll_gyro_bias_radps = bias
+        phi = (self._roll_int - rs[2] / n) - bias * (t - rs[3] / n)
+        f = self._load_n if math.isfinite(self._load_n) else p.rear_load_static_n
+        da = self.features.get("da", 0.0)
+        y = self._c[2] * (p.rear_load_static_n / f) * phi + self._c[1] * (da - p.g_mps2 * phi)
+        self.measured_roll_llt = b0 + y / pt.roll_gain_kappa
+        if not straight and valid and pt.roll_gain_learn_llt <= abs(d) < pt.gain_learn_max_llt:
+            self._sdy += d * y
+            self._syy_roll += y * y
+        w = pt.roll_gain_prior_weight
+        self.roll_gain_alpha = (w / pt.roll_gain_kappa + self._sdy) / (w + self._syy_roll)
+        lo, hi = pt.roll_gain_range
+        scale = 1.0 / (pt.roll_gain_kappa * self.roll_gain_alpha) if self.roll_gain_alpha > 0 else hi
+        self.roll_gain_scale = min(hi, max(lo, scale))
+        return b0 + self.roll_gain_scale * d
 
     def _v_ok(self) -> bool:
         v = self._last.get("v_ref_mps", math.nan)

@@ -4,6 +4,7 @@ predictor against the roll-only predictor on a steering step (known answer), and
 from __future__ import annotations
 
 import math
+from dataclasses import replace as dataclasses_replace
 
 import numpy as np
 import pytest
@@ -339,3 +340,110 @@ def test_the_both_ways_preview_predicts_the_larger_of_return_and_hold():
         hold_wins += abs(h2) > abs(h1) + 0.01
         harm_wins += abs(h1) > abs(h2) + 0.01
     assert hold_wins > 2 and harm_wins > 2  # each continuation sets the prediction somewhere on this steer
+
+
+ROLL_GAIN = PredictiveTuning(roll_gain_correction=1.0, roll_gain_kappa=1.06)
+
+
+def _rolling_stream(bias=0.0, roll_per_ay=0.029, ay=1.5, n_turn=40):
+    """``_steer_stream`` with a trailer that rolls ``roll_per_ay`` rad per m/s² of its specific force, read by a
+    roll gyro with a constant ``bias`` (rad/s): the rate is the roll's backward difference, so the integral of the
+    bias-free rate is the roll exactly. At 0.029 rad per m/s² eq. 22 on that roll, over κ, is about
+    ``adaptive_llt``'s departure on this stream (0.54 at 1.5 m/s²): the scale is then near 1, inside its range."""
+    rows = _steer_stream(ay=ay, n_turn=n_turn)
+    phi = [roll_per_ay * r["ay_trailer_imu_mps2"] for r in rows]
+    for k, r in enumerate(rows):
+        r["roll_rate_trailer_radps"] = bias + (phi[k] - phi[k - 1]) / 0.1 if k else bias
+    return rows, phi
+
+
+def test_the_measured_roll_gain_reads_eq_22_on_the_debiased_gyro_roll_and_learns_its_least_squares_ratio():
+    """``roll_gain_correction``: the gyro bias is the mean roll rate on the straight; the roll is the raw gyro's
+    integral less its straight-line mean and less that bias; eq. 22 on it, over κ, is ``measured_roll_llt``; α is
+    the closed-form least-squares ratio of the LLT_B departure to eq. 22 with its prior 1 / κ."""
+    bias = 0.003  # 0.17 deg/s: the realistic gyro's bias sigma is 0.2 deg/s
+    rows, phi = _rolling_stream(bias=bias)
+    est = PredictiveLLT(P, predictive=ROLL_GAIN)
+    c = steer_model(P, ROLL_GAIN)[2]
+    sdy = syy = 0.0
+    for k, r in enumerate(rows):
+        n_straight = est._cal.n
+        e = est.step(r)
+        if est._cal.n > n_straight or not est._b_n or est._rs[0] < ROLL_GAIN.roll_gain_min_straight:
+            continue
+        b0 = est._b_sum / est._b_n
+        da = est.features["da"]  # adaptive_llt's a_y less its straight-line value
+        y = c[2] * (phi[k] - phi[0]) + c[1] * (da - P.g_mps2 * (phi[k] - phi[0]))
+        assert est.roll_gyro_bias_radps == pytest.approx(bias, abs=1e-12)
+        assert est.measured_roll_llt == pytest.approx(b0 + y / ROLL_GAIN.roll_gain_kappa, abs=1e-9)
+        d = e.llt_b - b0
+        if ROLL_GAIN.roll_gain_learn_llt <= abs(d) < ROLL_GAIN.gain_learn_max_llt:
+            sdy, syy = sdy + d * y, syy + y * y
+    w, kappa = ROLL_GAIN.roll_gain_prior_weight, ROLL_GAIN.roll_gain_kappa
+    assert syy > 0.5  # the turn taught it
+    assert est.roll_gain_alpha == pytest.approx((w / kappa + sdy) / (w + syy), rel=1e-9)
+    assert est.roll_gain_scale == pytest.approx(1.0 / (kappa * est.roll_gain_alpha), rel=1e-12)
+
+
+def test_the_measured_roll_does_not_drift_with_the_gyro_bias():
+    """The fault the straight's bias is removed for: a gyro bias of 0.003 rad/s integrates to 12 mrad of false roll
+    over the 4 s stream. With it removed, the measured-roll LLT_B and the learnt scale are those of an exact gyro;
+    left in, it would shift the measured roll by b t. (``adaptive_llt``'s own straight-line LLT_B, b0, feels the
+    bias in its first samples; the measured roll's departure from it does not.)"""
+    exact, _ = _rolling_stream(bias=0.0)
+    biased, _ = _rolling_stream(bias=0.003)
+    a, b = PredictiveLLT(P, predictive=ROLL_GAIN), PredictiveLLT(P, predictive=ROLL_GAIN)
+    for r0, r1 in zip(exact, biased):
+        a.step(r0)
+        b.step(r1)
+        if math.isfinite(a.measured_roll_llt):
+            da, db = (e.measured_roll_llt - e._b_sum / e._b_n for e in (a, b))
+            assert db == pytest.approx(da, abs=1e-9)
+    assert a.measured_roll_llt - a._b_sum / a._b_n > 0.25  # the turn rolled it
+    # the scale divides adaptive_llt's departure, which b0's 0.0015 moves by 0.3 %
+    assert b.roll_gain_scale == pytest.approx(a.roll_gain_scale, rel=5e-3)
+    # the fault: the same stream with the bias estimate not subtracted drifts by c_phi * b * (t - t_straight)
+    c = steer_model(P, ROLL_GAIN)[2]
+    n, _, _, t_sum = b._rs
+    drift = (c[2] - c[1] * P.g_mps2) * 0.003 * (biased[-1]["time_s"] - t_sum / n) / ROLL_GAIN.roll_gain_kappa
+    assert abs(drift) > 0.02  # 0.02 of LLT_B would be visible in the assertions above
+
+
+def test_the_measured_roll_gain_scales_a_departure_that_eq_22_does_not_confirm():
+    """A trailer whose accelerometer-based LLT_B departs 1.3 times as much as its measured roll says (a c.g. the
+    quasi-static model misreads): the scale the prediction starts from comes out near 1 / 1.3 relative to the same
+    stream where the two agree, and the prediction's base is the straight-line value plus the scaled departure."""
+    rows, phi = _rolling_stream()
+    est = PredictiveLLT(P, predictive=dataclasses_replace(ROLL_GAIN, roll_gain_prior_weight=1e-6))
+    ref = PredictiveLLT(P, predictive=dataclasses_replace(ROLL_GAIN, roll_gain_prior_weight=1e-6))
+    weak = [dict(r) for r in rows]
+    for r in weak:
+        r["roll_rate_trailer_radps"] /= 1.3  # the suspension rolls 1.3 times less than the specific force implies
+    for r, rw in zip(rows, weak):
+        ref.step(r)
+        est.step(rw)
+    assert est.roll_gain_scale / ref.roll_gain_scale == pytest.approx(1.0 / 1.3, rel=0.1)
+
+
+def test_the_measured_roll_gain_is_off_by_default_and_leaves_every_output_unchanged():
+    rows, _ = _rolling_stream(bias=0.003)
+    a, b = PredictiveLLT(P), PredictiveLLT(P, predictive=PredictiveTuning(roll_gain_correction=0.0))
+    for r in rows:
+        ea, eb = a.step(r), b.step(r)
+        assert ea == eb or (ea.llt_b_pred == eb.llt_b_pred)
+    assert PredictiveTuning().roll_gain_correction == 0.0
+    assert a.roll_gain_scale == 1.0 and math.isnan(a.measured_roll_llt)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("roll_gain_kappa", 0.0),
+        ("roll_gain_range", (1.2, 1.6)),
+        ("roll_gain_range", (0.0, 1.5)),
+        ("roll_gain_learn_llt", -0.1),
+    ],
+)
+def test_impossible_roll_gain_values_are_refused_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        PredictiveTuning(**{field: value})
