@@ -58,6 +58,7 @@ import numpy as np
 from .adaptive_llt import AdaptiveLLT, AdaptiveTuning
 from .base import STEERING_RATIO, Estimate
 from .kamnik2003 import expm_small
+from .measured_roll import MeasuredRollGain
 from .nominal import NominalParams
 
 __all__ = ["ALARM_THRESHOLD", "PredictiveTuning", "PredictiveLLT", "load_gain", "steer_model", "steady_state_ay"]
@@ -455,15 +456,17 @@ class PredictiveLLT(AdaptiveLLT):
         self._f_obs = math.nan
         self._f_obs_t = -math.inf
         self.preview_frequency_hz = self.predictive.steer_frequency_hz
-        self._roll_int = 0.0  # the raw gyro integrated since the first sample (rad)
-        self._roll_rate_raw = math.nan  # the last confirmed raw roll rate (rad/s)
-        self._rs = np.zeros(4)  # straight samples: n, Σ p, Σ roll_int, Σ t
-        self._sdy = 0.0
-        self._syy_roll = 0.0
-        self.roll_gain_alpha = 1.0 / self.predictive.roll_gain_kappa
-        self.roll_gain_scale = 1.0
-        self.measured_roll_llt = math.nan
-        self.roll_gyro_bias_radps = math.nan
+        pt = self.predictive
+        self.measured_roll = MeasuredRollGain(
+            self.params,
+            steer_model(self.params, pt)[2],
+            kappa=pt.roll_gain_kappa,
+            prior_weight=pt.roll_gain_prior_weight,
+            learn_llt=pt.roll_gain_learn_llt,
+            learn_max_llt=pt.gain_learn_max_llt,
+            scale_range=pt.roll_gain_range,
+            min_straight=pt.roll_gain_min_straight,
+        )
 
     def _transition(self, dt: float) -> np.ndarray:
         e = self._step_cache.get(dt)
@@ -479,12 +482,9 @@ class PredictiveLLT(AdaptiveLLT):
         pt, p = self.predictive, self.params
         straight = self._cal.n > n_straight
         dt = self._dt_last
-        if pt.roll_gain_correction:  # the raw gyro integrated on every sample (a gap bridged by the held rate)
+        if pt.roll_gain_correction:  # the raw (confirmed) gyro, integrated on every sample
             pr = self.features.get("roll_rate", math.nan) + float(self._x[1]) if self.features else math.nan
-            if math.isfinite(pr):
-                self._roll_rate_raw = pr
-            if math.isfinite(self._roll_rate_raw):
-                self._roll_int += self._roll_rate_raw * dt
+            self.measured_roll.integrate(pr, dt)
 
         sw = _number(sample, "steering_wheel_angle_rad", self.name)
         if not (math.isfinite(sw) and abs(sw) <= pt.steer_range_rad):
@@ -550,7 +550,15 @@ class PredictiveLLT(AdaptiveLLT):
             self._b_sum += llt_b
             self._b_n += 1
         if pt.roll_gain_correction and self._b_n:
-            llt_b = self._roll_corrected(float(sample["time_s"]), llt_b, straight, est.llt_b_valid)
+            llt_b = self.measured_roll.update(
+                float(sample["time_s"]),
+                llt_b,
+                self._b_sum / self._b_n,
+                self.features.get("da", 0.0),
+                self._load_n,
+                straight,
+                est.llt_b_valid,
+            )
         if not straight and self._b_n and est.llt_b_valid and abs(llt_b) < pt.gain_learn_max_llt:
             yf = f_load * y0
             self._sxy += (llt_b - self._b_sum / self._b_n) * yf
@@ -571,35 +579,6 @@ class PredictiveLLT(AdaptiveLLT):
             pred = max(-1.0, min(1.0, pred))
         self.steer_pred = pred
         return dataclasses.replace(est, llt_b_pred=pred, llt_b_pred_valid=est.llt_b_valid)
-
-    def _roll_corrected(self, t: float, llt_b: float, straight: bool, valid: bool) -> float:
-        """The LLT_B the prediction starts from with the measured-roll gain (``roll_gain_correction``): the
-        straight-line value plus ``adaptive_llt``'s departure over κ α (α learnt against eq. 22 on the gyro's roll)."""
-        pt, p = self.predictive, self.params
-        rs = self._rs
-        if straight and math.isfinite(self._roll_rate_raw):
-            rs += (1.0, self._roll_rate_raw, self._roll_int, t)
-        b0 = self._b_sum / self._b_n
-        d = llt_b - b0
-        if rs[0] < pt.roll_gain_min_straight:
-            return llt_b
-        n = rs[0]
-        bias = rs[1] / n
-        self.roll_gyro_bias_radps = bias
-        phi = (self._roll_int - rs[2] / n) - bias * (t - rs[3] / n)
-        f = self._load_n if math.isfinite(self._load_n) else p.rear_load_static_n
-        da = self.features.get("da", 0.0)
-        y = self._c[2] * (p.rear_load_static_n / f) * phi + self._c[1] * (da - p.g_mps2 * phi)
-        self.measured_roll_llt = b0 + y / pt.roll_gain_kappa
-        if not straight and valid and pt.roll_gain_learn_llt <= abs(d) < pt.gain_learn_max_llt:
-            self._sdy += d * y
-            self._syy_roll += y * y
-        w = pt.roll_gain_prior_weight
-        self.roll_gain_alpha = (w / pt.roll_gain_kappa + self._sdy) / (w + self._syy_roll)
-        lo, hi = pt.roll_gain_range
-        scale = 1.0 / (pt.roll_gain_kappa * self.roll_gain_alpha) if self.roll_gain_alpha > 0 else hi
-        self.roll_gain_scale = min(hi, max(lo, scale))
-        return b0 + self.roll_gain_scale * d
 
     def _v_ok(self) -> bool:
         v = self._last.get("v_ref_mps", math.nan)

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 __all__ = ["campaign_throughput", "campaign_file_rtf", "paper_shape", "extrapolate_paper"]
 
 _PAPER_CAMPAIGN = Path(__file__).resolve().parents[2] / "campaigns" / "paper.toml"
-_PAPER_FALLBACK = {"runs": 88, "duration_s": 15.0, "settle_s": 2.0}  # campaigns/paper.toml as written
+_PAPER_FALLBACK = {"runs": 176, "duration_s": 15.0, "settle_s": 8.0}  # campaigns/paper.toml as written
 
 
 def _campaign_text(sizes: BenchSizes) -> str:

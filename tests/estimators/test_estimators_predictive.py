@@ -359,8 +359,9 @@ def _rolling_stream(bias=0.0, roll_per_ay=0.029, ay=1.5, n_turn=40):
 
 def test_the_measured_roll_gain_reads_eq_22_on_the_debiased_gyro_roll_and_learns_its_least_squares_ratio():
     """``roll_gain_correction``: the gyro bias is the mean roll rate on the straight; the roll is the raw gyro's
-    integral less its straight-line mean and less that bias; eq. 22 on it, over κ, is ``measured_roll_llt``; α is
-    the closed-form least-squares ratio of the LLT_B departure to eq. 22 with its prior 1 / κ."""
+    integral less its straight-line mean and less that bias; eq. 22 on it, over κ, is
+    ``measured_roll.measured_llt``; α is the closed-form least-squares ratio of the LLT_B departure to eq. 22 with
+    its prior 1 / κ."""
     bias = 0.003  # 0.17 deg/s: the realistic gyro's bias sigma is 0.2 deg/s
     rows, phi = _rolling_stream(bias=bias)
     est = PredictiveLLT(P, predictive=ROLL_GAIN)
@@ -369,20 +370,21 @@ def test_the_measured_roll_gain_reads_eq_22_on_the_debiased_gyro_roll_and_learns
     for k, r in enumerate(rows):
         n_straight = est._cal.n
         e = est.step(r)
-        if est._cal.n > n_straight or not est._b_n or est._rs[0] < ROLL_GAIN.roll_gain_min_straight:
+        measured = est.measured_roll.straight_sums[0] >= ROLL_GAIN.roll_gain_min_straight
+        if est._cal.n > n_straight or not est._b_n or not measured:
             continue
         b0 = est._b_sum / est._b_n
         da = est.features["da"]  # adaptive_llt's a_y less its straight-line value
         y = c[2] * (phi[k] - phi[0]) + c[1] * (da - P.g_mps2 * (phi[k] - phi[0]))
-        assert est.roll_gyro_bias_radps == pytest.approx(bias, abs=1e-12)
-        assert est.measured_roll_llt == pytest.approx(b0 + y / ROLL_GAIN.roll_gain_kappa, abs=1e-9)
+        assert est.measured_roll.gyro_bias_radps == pytest.approx(bias, abs=1e-12)
+        assert est.measured_roll.measured_llt == pytest.approx(b0 + y / ROLL_GAIN.roll_gain_kappa, abs=1e-9)
         d = e.llt_b - b0
         if ROLL_GAIN.roll_gain_learn_llt <= abs(d) < ROLL_GAIN.gain_learn_max_llt:
             sdy, syy = sdy + d * y, syy + y * y
     w, kappa = ROLL_GAIN.roll_gain_prior_weight, ROLL_GAIN.roll_gain_kappa
     assert syy > 0.5  # the turn taught it
-    assert est.roll_gain_alpha == pytest.approx((w / kappa + sdy) / (w + syy), rel=1e-9)
-    assert est.roll_gain_scale == pytest.approx(1.0 / (kappa * est.roll_gain_alpha), rel=1e-12)
+    assert est.measured_roll.alpha == pytest.approx((w / kappa + sdy) / (w + syy), rel=1e-9)
+    assert est.measured_roll.scale == pytest.approx(1.0 / (kappa * est.measured_roll.alpha), rel=1e-12)
 
 
 def test_the_measured_roll_does_not_drift_with_the_gyro_bias():
@@ -396,15 +398,15 @@ def test_the_measured_roll_does_not_drift_with_the_gyro_bias():
     for r0, r1 in zip(exact, biased):
         a.step(r0)
         b.step(r1)
-        if math.isfinite(a.measured_roll_llt):
-            da, db = (e.measured_roll_llt - e._b_sum / e._b_n for e in (a, b))
+        if math.isfinite(a.measured_roll.measured_llt):
+            da, db = (e.measured_roll.measured_llt - e._b_sum / e._b_n for e in (a, b))
             assert db == pytest.approx(da, abs=1e-9)
-    assert a.measured_roll_llt - a._b_sum / a._b_n > 0.25  # the turn rolled it
+    assert a.measured_roll.measured_llt - a._b_sum / a._b_n > 0.25  # the turn rolled it
     # the scale divides adaptive_llt's departure, which b0's 0.0015 moves by 0.3 %
-    assert b.roll_gain_scale == pytest.approx(a.roll_gain_scale, rel=5e-3)
+    assert b.measured_roll.scale == pytest.approx(a.measured_roll.scale, rel=5e-3)
     # the fault: the same stream with the bias estimate not subtracted drifts by c_phi * b * (t - t_straight)
     c = steer_model(P, ROLL_GAIN)[2]
-    n, _, _, t_sum = b._rs
+    n, _, _, t_sum = b.measured_roll.straight_sums
     drift = (c[2] - c[1] * P.g_mps2) * 0.003 * (biased[-1]["time_s"] - t_sum / n) / ROLL_GAIN.roll_gain_kappa
     assert abs(drift) > 0.02  # 0.02 of LLT_B would be visible in the assertions above
 
@@ -422,7 +424,7 @@ def test_the_measured_roll_gain_scales_a_departure_that_eq_22_does_not_confirm()
     for r, rw in zip(rows, weak):
         ref.step(r)
         est.step(rw)
-    assert est.roll_gain_scale / ref.roll_gain_scale == pytest.approx(1.0 / 1.3, rel=0.1)
+    assert est.measured_roll.scale / ref.measured_roll.scale == pytest.approx(1.0 / 1.3, rel=0.1)
 
 
 def test_the_measured_roll_gain_is_off_by_default_and_leaves_every_output_unchanged():
@@ -432,7 +434,7 @@ def test_the_measured_roll_gain_is_off_by_default_and_leaves_every_output_unchan
         ea, eb = a.step(r), b.step(r)
         assert ea == eb or (ea.llt_b_pred == eb.llt_b_pred)
     assert PredictiveTuning().roll_gain_correction == 0.0
-    assert a.roll_gain_scale == 1.0 and math.isnan(a.measured_roll_llt)
+    assert a.measured_roll.scale == 1.0 and math.isnan(a.measured_roll.measured_llt)
 
 
 @pytest.mark.parametrize(

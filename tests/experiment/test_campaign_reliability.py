@@ -422,10 +422,10 @@ def test_run_timeout_key_auto_formula_and_bad_values(tmp_path):
     from testbed.experiment.campaign.spec import TIMEOUT_BASE_S, TIMEOUT_PER_STEP_S
     from testbed.experiment.config import ConfigError
 
-    camp = parse_campaign(FAKE_TOML, "fake.toml")  # duration 5 s, settle 2 s, dt 1 ms: 7,000 steps
+    camp = parse_campaign(FAKE_TOML, "fake.toml")  # duration 5 s, the default settle 8 s, dt 1 ms: 13,000 steps
     assert camp.run_timeout_s is None and (TIMEOUT_BASE_S, TIMEOUT_PER_STEP_S) == (60.0, 0.01)
-    assert camp.time_limit_s(camp.runs[0]) == pytest.approx(60.0 + 0.01 * 7000)
-    paper = load_campaign_file("paper.toml")  # "auto" durations: a 17 s lane change is 19,000 steps
+    assert camp.time_limit_s(camp.runs[0]) == pytest.approx(60.0 + 0.01 * 13000)
+    paper = load_campaign_file("paper.toml")  # "auto" durations: a 15 s lane change after 8 s is 23,000 steps
     dlc = next(c for c in paper.runs if c.manoeuvre == "dlc")
     assert paper.time_limit_s(dlc) == pytest.approx(60.0 + 0.01 * (dlc.n_settle_steps + dlc.n_steps))
     assert 200.0 < paper.time_limit_s(dlc) < 400.0

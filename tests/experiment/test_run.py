@@ -240,3 +240,20 @@ def test_a_yaw_history_run_tracks_the_desired_yaw_angle():
         "manoeuvre phase: lane change 1",
         "manoeuvre phase: lane change 2",
     ]
+
+
+@pytest.mark.parametrize("settle_s, settled", [(None, True), (2.0, False)])
+def test_the_default_settling_leaves_an_offset_load_in_its_static_roll(settle_s, settled):
+    """``RunConfig.SETTLE_S``: the first recorded second is the straight every estimator calibrates on, so an
+    offset load must have settled into its static roll by t = 0. The slowest case of Table 1, ``leftward`` at
+    40 km/h (the tyres' lateral damping falls with speed): with the default 8 s its mean roll rate over that second
+    (ideal gyro) is below the realistic gyro's white noise on a one-second mean at 10 Hz (0.17 mrad/s; measured
+    0.06); with the first versions' 2 s it was 14.7 mrad/s."""
+    from testbed.records.config import SETTLE_S
+
+    extra = {} if settle_s is None else {"settle_s": settle_s}
+    cfg = RunConfig("dlc", "leftward", 40.0, duration_s=1.0, estimators=(), **extra)
+    assert cfg.settle_s == (SETTLE_S if settle_s is None else settle_s)
+    rate = simulate(cfg).timeseries["roll_rate_trailer_radps"].to_numpy()
+    mean = abs(float(rate[:100].mean()))
+    assert (mean < 0.17e-3) == settled, mean

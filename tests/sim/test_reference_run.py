@@ -23,8 +23,11 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 # pinned, and the default, latched fifth wheel (no roll-moment limit, as when the run was recorded; a
 # plate limit added with the rollover work is now only the opt-in ``coupler_unlatched`` fault):
 # everything else in the loop must still give the recorded numbers. The recorded columns are compared;
-# columns added since (``rollover_margin_m``, issue 19) are not in the files.
-CONFIG = RunConfig("dlc_iso", "full", 80, duration_s=8.0, estimators=(), manoeuvre_params={"peak_ay_g": 0.2})
+# columns added since (``rollover_margin_m``, issue 19) are not in the files. The settling is the recording's
+# 2 s (the default since is ``SETTLE_S``, 8 s).
+CONFIG = RunConfig(
+    "dlc_iso", "full", 80, duration_s=8.0, settle_s=2.0, estimators=(), manoeuvre_params={"peak_ay_g": 0.2}
+)
 VEHICLE = default_vehicle("full")
 ADDED_COLUMNS = ("rollover_margin_m", "steering_wheel_angle_rad", "trailer_axle_load_n")  # added after the recording
 FILES = {"bullet": "reference_dlc_full_080.npz", "spring": "reference_dlc_full_080_spring.npz"}

@@ -123,9 +123,9 @@ def test_the_coupler_unlatched_fault_separates_at_the_plate_limit_and_tips_the_t
     a = np.array(seen)
     half_b = 0.5 * veh.fifth_wheel.plate_width_m
     static = kingpin_static_load_n(veh)
-    n_settle = 2000
-    # straight driving (second half of settling, the lead-in): the lever-rule load within 0.1 %
-    np.testing.assert_allclose(a[1000 : n_settle + 400, 1], static, rtol=1e-3)
+    n_settle = cfg.n_settle_steps
+    # straight driving (the last second of settling, the lead-in): the lever-rule load within 0.1 %
+    np.testing.assert_allclose(a[n_settle - 1000 : n_settle + 400, 1], static, rtol=1e-3)
     assert np.all(np.abs(a[:, 2]) <= half_b * np.maximum(a[:, 1], 0.0) * (1 + 1e-12) + 1e-9)
     saturated = np.abs(np.abs(a[:, 2]) - half_b * a[:, 1]) < 1e-6 * static
     assert saturated.any(), "the spiral past lift must reach the plate limit"

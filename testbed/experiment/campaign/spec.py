@@ -55,7 +55,7 @@ TIMEOUT_PER_STEP_S = 0.01
 
 def auto_run_timeout_s(config: RunConfig) -> float:
     """The time limit of ``run_timeout_s = "auto"`` for one run (s): ``TIMEOUT_BASE_S`` plus
-    ``TIMEOUT_PER_STEP_S`` per physics step, e.g. 250 s for a 17 s run after 2 s of settling at 1 ms."""
+    ``TIMEOUT_PER_STEP_S`` per physics step, e.g. 290 s for a 15 s run after 8 s of settling at 1 ms."""
     return TIMEOUT_BASE_S + TIMEOUT_PER_STEP_S * (config.n_settle_steps + config.n_steps)
 
 
