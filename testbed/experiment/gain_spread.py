@@ -17,6 +17,15 @@ axle-load signal F and Table 2's values (``gain_eq22``: the roll integrated from
 roll rate; ``gain_eq22_raw``: from the raw gyro): a load transfer read off the suspension's deflection, which the
 c.g. height enters only through the roll itself.
 
+**The measured-roll gain** (``gain_measured_roll``): the same gain of the base ``predictive_llt`` starts its
+prediction from with ``MEASURED_ROLL`` (``PredictiveTuning.roll_gain_correction`` on, κ 1.06, W 1;
+docs/predictive_llt.md, "Fifth round"): the straight-line value plus ``adaptive_llt``'s departure times the learnt
+scale. With a run's configuration (``load_runs``) the sensor errors it had are rebuilt from its seed, as the
+simulator drew them (``testbed.scenario.sensors.SensorModel``): ``gyro_bias_error_mradps``, the bias the option
+measured on the straight less the true one, and ``axle_load_error_rel``, the axle-load signal's error over the true
+load. ``twin_effect`` compares each realistic run's measured-roll gain with its ideal twin's (the same manoeuvre,
+loading, speed and parameters) and regresses the ratio on those two errors.
+
 **The first steer's quantities** (what an estimator could know before the lift; from the steer's onset, the
 first sample with |a_y − a_y,0| > ``ONSET_MPS2``, from 3 samples before it, until |a_y − a_y,0| first reaches
 ``FIRST_STEER_MPS2``):
@@ -49,12 +58,24 @@ import pandas as pd
 from estimators.adaptive_llt import AdaptiveLLT
 from estimators.base import sensor_sample
 from estimators.nominal import NominalParams
-from estimators.predictive_llt import PredictiveTuning, steer_model
+from estimators.predictive_llt import PredictiveLLT, PredictiveTuning, steer_model
 from testbed.experiment.tuning import TuningRun, load_runs
 
-__all__ = ["GAIN_RANGE", "FEATURE_SETS", "run_gain", "gains", "fit", "apply_fit", "main"]
+__all__ = [
+    "GAIN_RANGE",
+    "FEATURE_SETS",
+    "MEASURED_ROLL",
+    "run_gain",
+    "gains",
+    "fit",
+    "apply_fit",
+    "twin_effect",
+    "main",
+]
 
 _P = NominalParams()
+MEASURED_ROLL = PredictiveTuning(roll_gain_correction=1.0, roll_gain_kappa=1.06, roll_gain_prior_weight=1.0)
+"""The measured-roll gain as the fifth round measured it (off in ``predictive_llt``'s defaults)."""
 _EQ22 = steer_model(_P, PredictiveTuning())[2]
 """Eq. 22's row of ``predictive_llt``'s model, on [a_A, a_B, φ, φ̇]: 2 z_r / (g T) on a_B, 2 K_φs,r / (T F) on φ."""
 
@@ -76,13 +97,18 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {
 def run_gain(run: TuningRun) -> dict[str, float | str] | None:
     """One run's gain and first-steer quantities (module docstring); None if it has too few samples for either."""
     est = AdaptiveLLT(dt_s=0.1)
+    measured = PredictiveLLT(dt_s=0.1, predictive=MEASURED_ROLL)
     rows = []
     for rec in run.samples.to_dict("records"):
-        e = est.step(sensor_sample(rec))  # type: ignore[arg-type]
+        sample = sensor_sample(rec)  # type: ignore[arg-type]
+        e = est.step(sample)
+        measured.step(sample)
         if e.llt_b_valid:
             f = est.features
+            b0 = measured._b_sum / measured._b_n if measured._b_n else e.llt_b
             rows.append(
                 (
+                    b0 + measured.measured_roll.scale * (e.llt_b - b0),
                     float(rec["time_s"]),
                     e.llt_b,
                     float(rec["llt_b_true"]),
@@ -96,7 +122,7 @@ def run_gain(run: TuningRun) -> dict[str, float | str] | None:
             )
     if len(rows) <= N_STRAIGHT:
         return None
-    t, b, truth, da, a_tr, p, static, load, p_raw = (np.array(c, dtype=float) for c in zip(*rows))
+    b_roll, t, b, truth, da, a_tr, p, static, load, p_raw = (np.array(c, dtype=float) for c in zip(*rows))
     dt = float(np.median(np.diff(t)))
     x, y = truth - truth[:N_STRAIGHT].mean(), b - b[:N_STRAIGHT].mean()
     # before the lift only: after it the roll runs on while the load transfer stays at 1 (or lands, or tips over)
@@ -124,13 +150,55 @@ def run_gain(run: TuningRun) -> dict[str, float | str] | None:
         "manoeuvre": run.manoeuvre,
         "loading": run.loading,
         "gain": _slope(x[m], y[m]),
+        "gain_measured_roll": _slope(x[m], (b_roll - b_roll[:N_STRAIGHT].mean())[m]),
         **eq22,
+        **_sensor_errors(run, measured, float(load[-1])),
         "r1": float((da[sl] * a_tr[sl]).sum() / (a_tr[sl] ** 2).sum()),
         "rho_mrad": rho,
         "axle_load_100kn": f_100kn,
         "q": rho / f_100kn if f_100kn > 0 else math.nan,
         "static_dir": float(static[0] * np.sign(da[i0])),
         "t_first_steer_s": float(t[i1] - t[i0]),
+    }
+
+
+def _sensor_errors(run: TuningRun, roll: PredictiveLLT, load_signal_n: float) -> dict[str, float | str]:
+    """The run's own roll-gyro bias and axle-load error, rebuilt from its configuration: the measured-roll gain's
+    bias error (mrad/s) and the axle-load error over the true load; the twin key. Empty without a configuration."""
+    c = run.config
+    if c is None:
+        return {}
+    from testbed.scenario.sensors import SensorModel
+
+    model = SensorModel(c.sensor_profile(), c.rng(), 1.0 / c.estimator_rate_hz)
+    true_load = load_signal_n - model.axle_load_error_n
+    params = ",".join(f"{k}={v}" for k, v in sorted((c.manoeuvre_params or {}).items()))
+    return {
+        "twin": f"{c.manoeuvre}|{c.loading}|{c.speed_kmh:g}|{params}",
+        "gyro_bias_error_mradps": 1e3 * (roll.measured_roll.gyro_bias_radps - model.roll_gyro_bias_radps),
+        "axle_load_error_rel": model.axle_load_error_n / true_load if true_load > 0 else math.nan,
+    }
+
+
+def twin_effect(df: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, float]]:
+    """Each realistic run's ``gain_measured_roll`` over its ideal twin's, less 1 (``effect``), with its sensor
+    errors; and the figures: the effect's s.d., its correlation with each error, and the residual s.d. after a
+    least-squares fit on both (with an intercept). Needs the columns ``_sensor_errors`` adds."""
+    ideal = df[df["sensors"] == "ideal"].set_index("twin")["gain_measured_roll"]
+    real = df[(df["sensors"] == "realistic") & df["twin"].isin(ideal.index)].copy()
+    real["effect"] = real["gain_measured_roll"].to_numpy(float) / ideal.loc[real["twin"]].to_numpy(float) - 1.0
+    if len(real) < 4:
+        return real, {}
+    e = real["effect"].to_numpy(float)
+    errs = real[["gyro_bias_error_mradps", "axle_load_error_rel"]].to_numpy(float)
+    x = np.column_stack([np.ones(len(real)), errs])
+    res = e - x @ np.linalg.lstsq(x, e, rcond=None)[0]
+    return real, {
+        "runs": float(len(real)),
+        "effect_sd": float(np.std(e, ddof=1)),
+        "r_gyro_bias": float(np.corrcoef(e, errs[:, 0])[0, 1]),
+        "r_axle_load": float(np.corrcoef(e, errs[:, 1])[0, 1]),
+        "residual_sd": float(np.std(res, ddof=1)),
     }
 
 
@@ -199,6 +267,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     for col, what in (("gain_eq22", "adaptive_llt's bias-corrected roll rate"), ("gain_eq22_raw", "the raw roll gyro")):
         print(f"eq. 22 on the roll integrated from {what} and the axle load:")
         print(_spread(df, col).to_string(float_format=lambda x: f"{x:.3f}"))
+    print("the base of the prediction with the measured-roll gain (MEASURED_ROLL), per manoeuvre:")
+    print(
+        df.groupby(["sensors", "manoeuvre"])[["gain", "gain_measured_roll"]]
+        .agg(["mean", "std"])
+        .to_string(float_format=lambda x: f"{x:.3f}")
+    )
+    if "twin" in df:
+        real, figs = twin_effect(df)
+        if figs:
+            print(
+                f"realistic against the ideal twin ({int(figs['runs'])} runs): the measured-roll gain moves by s.d. "
+                f"{figs['effect_sd']:.3f}; r with the gyro-bias error {figs['r_gyro_bias']:+.2f} (s.d. "
+                f"{real['gyro_bias_error_mradps'].std():.2f} mrad/s), with the axle-load error "
+                f"{figs['r_axle_load']:+.2f} (s.d. {real['axle_load_error_rel'].std():.3f}); left after both: "
+                f"{figs['residual_sd']:.3f}"
+            )
     print(
         df.groupby(["sensors", "loading"])[["gain", "gain_eq22", "gain_eq22_raw", "q"]]
         .mean()

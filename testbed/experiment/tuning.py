@@ -30,6 +30,7 @@ import pandas as pd
 
 from estimators.adaptive_llt import LLT_A_FEATURES, LLT_B_FEATURES, PREDICTION_FEATURES, AdaptiveLLT, AdaptiveTuning
 from estimators.base import sensor_sample
+from testbed.records.config import RunConfig
 
 __all__ = ["TuningRun", "FIRST_FIT_MANOEUVRES", "first_fit_runs", "load_runs", "design", "fit", "main"]
 
@@ -45,6 +46,7 @@ class TuningRun:
     samples: pd.DataFrame  # the sensor fields of /estimator_input, and llt_a_true, llt_b_true joined from /truth
     manoeuvre_params: Mapping[str, object] = dataclasses.field(default_factory=dict)  # the run's overrides
     loading: str = ""  # the run's loading (its name; a custom loading's too)
+    config: RunConfig | None = None  # the run's configuration (``load_runs``): its speed, its sensor draws
 
 
 FIRST_FIT_MANOEUVRES = ("spiral", "dlc")
@@ -75,7 +77,7 @@ def load_runs(folder: str | Path) -> list[TuningRun]:
         if truth is None or not np.isfinite(truth.to_numpy(float)).any():
             raise SystemExit(f"error: {path} has no truth on /truth at the estimator samples: cannot fit on it")
         runs.append(
-            TuningRun(c.run_id, c.sensors, c.manoeuvre, logged.samples, dict(c.manoeuvre_params or {}), c.loading)
+            TuningRun(c.run_id, c.sensors, c.manoeuvre, logged.samples, dict(c.manoeuvre_params or {}), c.loading, c)
         )
     if not runs:
         raise SystemExit(f"error: no run logs in {Path(folder, 'runs')}")

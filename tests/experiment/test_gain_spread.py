@@ -113,3 +113,45 @@ def test_the_gain_stops_at_the_lift():
     run.samples["llt_b_true"] = tr
     after = gs.run_gain(run)
     assert before is not None and after is not None and after["gain"] == pytest.approx(before["gain"], rel=1e-3)
+
+
+def test_the_measured_roll_gain_with_its_scale_held_at_one_is_adaptive_llts_gain(monkeypatch):
+    """``gain_measured_roll`` is the gain of the base ``predictive_llt`` starts from with the measured-roll gain:
+    the straight-line value plus the departure times the learnt scale. With the scale held at 1 (a prior weight
+    no run can move) that base is ``adaptive_llt``'s estimate, so the two gains agree exactly; with the default
+    weight the scale moves and the gain with it. Without a configuration there are no sensor errors to rebuild."""
+    import dataclasses
+
+    run = _run(1.25)
+    free = gs.run_gain(run)
+    monkeypatch.setattr(gs, "MEASURED_ROLL", dataclasses.replace(gs.MEASURED_ROLL, roll_gain_prior_weight=1e12))
+    held = gs.run_gain(run)
+    assert held is not None and free is not None
+    assert held["gain_measured_roll"] == pytest.approx(held["gain"], rel=1e-12)
+    assert free["gain_measured_roll"] != pytest.approx(free["gain"], rel=1e-3)
+    assert "twin" not in held and "gyro_bias_error_mradps" not in held
+
+
+def test_the_twin_effect_regresses_the_realistic_gain_change_on_the_sensor_errors():
+    """Known answer: realistic gains whose change against the ideal twin is exactly 0.02 b − 0.5 e (b the gyro-bias
+    error in mrad/s, e the relative axle-load error) leave no residual, and the correlations are numpy's."""
+    rng = np.random.default_rng(3)
+    b, e = rng.normal(0, 0.6, 12), rng.normal(0, 0.06, 12)
+    twins = [f"dlc|load{i}|70|" for i in range(12)]
+    ideal = pd.DataFrame({"sensors": "ideal", "twin": twins, "gain_measured_roll": rng.uniform(0.9, 1.1, 12)})
+    effect = 0.02 * b - 0.5 * e
+    real = pd.DataFrame(
+        {
+            "sensors": "realistic",
+            "twin": twins,
+            "gain_measured_roll": ideal["gain_measured_roll"] * (1 + effect),
+            "gyro_bias_error_mradps": b,
+            "axle_load_error_rel": e,
+        }
+    )
+    rows, figs = gs.twin_effect(pd.concat([ideal, real], ignore_index=True))
+    np.testing.assert_allclose(rows["effect"], effect, atol=1e-12)
+    assert figs["runs"] == 12 and figs["residual_sd"] < 1e-12
+    assert figs["effect_sd"] == pytest.approx(np.std(effect, ddof=1))
+    assert figs["r_gyro_bias"] == pytest.approx(np.corrcoef(effect, b)[0, 1])
+    assert figs["r_axle_load"] == pytest.approx(np.corrcoef(effect, e)[0, 1])
