@@ -73,7 +73,8 @@ def per_run(
         peak = s.get("max_abs_llt_b_true", float(np.nanmax(np.abs(truth))))
         episodes = alarm_episodes(t, out["pred"], theta, out["valid"])
         occ = event_occurrences(s)
-        row = {"run_id": run.run_id, "sensors": run.sensors, "manoeuvre": run.manoeuvre, "peak": peak}
+        seed = run.config.seed if run.config is not None else -1  # -1: a run without its configuration
+        row = {"run_id": run.run_id, "sensors": run.sensors, "manoeuvre": run.manoeuvre, "seed": seed, "peak": peak}
         row["safe"] = peak < SAFE_LEVEL
         row["alarms"] = len(episodes)
         for ev in ("trailer_wheel_lift", "two_wheeling_start", "rollover"):
@@ -87,10 +88,12 @@ def per_run(
     return pd.DataFrame(rows)
 
 
-def targets_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Per (sensors, manoeuvre): the targets' figures (module docstring)."""
+def targets_table(df: pd.DataFrame, by: Sequence[str] = ("sensors", "manoeuvre")) -> pd.DataFrame:
+    """Per (sensors, manoeuvre), or per ``by`` (which must start with those two, e.g. with ``"seed"`` after them:
+    the figures of each sensor seed on its own): the targets' figures (module docstring)."""
     rows = []
-    for (sens, man), g in df.groupby(["sensors", "manoeuvre"], sort=True):
+    for key, g in df.groupby(list(by), sort=True):
+        sens, man = key[0], key[1]
         leads = [x for ls in g["trailer_wheel_lift_leads"] for x in ls]
         tw = [x for ls in g["two_wheeling_start_leads"] for x in ls]
         ro = [x for ls in g["rollover_leads"] for x in ls]
@@ -99,6 +102,7 @@ def targets_table(df: pd.DataFrame) -> pd.DataFrame:
             {
                 "sensors": sens,
                 "manoeuvre": man,
+                **{k: v for k, v in zip(by[2:], key[2:])},
                 "runs": len(g),
                 "lifts": int(g["trailer_wheel_lift_n"].sum()),
                 "lifts_warned_1s": warned_ahead(leads),
@@ -148,6 +152,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--threshold", type=float, default=ALARM_THRESHOLD, help=f"θ (default {ALARM_THRESHOLD})")
     ap.add_argument("--out", help="write the per-run rows to this CSV")
     ap.add_argument(
+        "--by-seed",
+        action="store_true",
+        help="one row per sensor seed as well (a campaign of several seeds: how much of a figure is one draw)",
+    )
+    ap.add_argument(
         "--set",
         action="append",
         default=[],
@@ -167,7 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         df.to_csv(args.out, index=False)
     variant = f" ({', '.join(args.set)})" if args.set else ""
     print(f"{Path(args.folder).name}: predictive_llt{variant}, llt_b_pred at θ = {args.threshold}")
-    print(targets_table(df).to_string(index=False))
+    by = ("sensors", "manoeuvre", "seed") if args.by_seed else ("sensors", "manoeuvre")
+    print(targets_table(df, by).to_string(index=False))
     return 0
 
 

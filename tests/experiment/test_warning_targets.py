@@ -91,6 +91,24 @@ def test_the_targets_table_counts_what_the_issue_asks():
     assert t["llt_b_rms_mean"] == pytest.approx(np.mean([0.05, 0.05, 0.05, 0.03, 0.03, 0.05]))
 
 
+def test_by_seed_the_table_has_a_row_per_seed_whose_counts_add_up_to_the_pooled_row():
+    """``--by-seed``: the figures of each sensor seed on its own (how much of a figure is one draw); the counts of
+    the seeds' rows add up to the pooled row's."""
+    rows = [
+        dict(_row("l1", lifts=[1.3], alarms=1), seed=0),
+        dict(_row("l2", lifts=[0.9], alarms=1), seed=1),
+        dict(_row("n1", nuisance=1, alarms=1), seed=0),
+        dict(_row("n2"), seed=1),
+    ]
+    df = pd.DataFrame(rows)
+    per_seed = targets_table(df, ("sensors", "manoeuvre", "seed"))
+    pooled = targets_table(df).iloc[0]
+    assert list(per_seed["seed"]) == [0, 1]
+    assert list(per_seed["lifts_warned_1s"]) == [1, 0] and list(per_seed["runs_without_lift_alarmed"]) == [1, 0]
+    for col in ("runs", "lifts", "lifts_warned_1s", "runs_without_lift", "runs_without_lift_alarmed"):
+        assert per_seed[col].sum() == pooled[col]
+
+
 def _sweep_rows(cand, theta, lift=(4, 0, 1.2, 0, 3), tw=(1, 0, 2.0)):
     events, misses, lead, safe, false_alarms = lift
     return [
