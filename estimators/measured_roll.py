@@ -6,9 +6,12 @@ quasi-static model cannot see). Eq. 22 on the roll the gyro measures, y = 2 K_φ
 g φ) / (g T), reads the suspension's moment instead and needs no c.g. height. ``MeasuredRollGain`` keeps:
 
 - the raw gyro integrated over every sample (``integrate``);
-- on the straight samples, their count and the sums of the rate, the integral and the time: the gyro bias is the
-  mean rate there, and the roll φ is the integral less its straight-line mean and less that bias times the time
-  from the straight's mean time (a settled straight: the roll is then its static value);
+- on the straight samples of the first straight (until the first sample off it once ``min_straight`` are in), their
+  count and the sums of the rate, the integral and the time: the gyro bias is the mean rate there, and the roll φ
+  is the integral less its straight-line mean and less that bias times the time from the straight's mean time (a
+  settled straight: the roll is then its static value). Later straights are left out: after a lane change the
+  trailer still swings in roll (with an exact gyro they would move the bias by 0.57 mrad/s, s.d. over the tuning
+  lane changes, against 0.05 at the end of the first straight);
 - α, the least-squares ratio of the departure D to y, α = (W / κ + Σ D y) / (W + Σ y²), over the samples off the
   straight with ``learn_llt`` ≤ |D| < ``learn_max_llt``; the scale 1 / (κ α), held in ``scale_range``.
 """
@@ -47,6 +50,7 @@ class MeasuredRollGain:
         self.roll_int = 0.0  # the raw gyro integrated since the first sample (rad)
         self.rate = math.nan  # the last confirmed raw roll rate (rad/s)
         self.straight_sums = np.zeros(4)  # straight samples: n, Σ rate, Σ roll_int, Σ t
+        self.calibrated = False  # the first straight is over: the bias and the roll's reference are fixed
         self._sdy = 0.0
         self._syy = 0.0
         self.alpha = 1.0 / kappa
@@ -65,8 +69,10 @@ class MeasuredRollGain:
         """The LLT_B the prediction starts from: ``b0`` (the straight-line value) plus the departure
         ``llt_b`` − ``b0`` times the scale; ``llt_b`` itself until the gyro bias is measured."""
         p, rs = self.params, self.straight_sums
-        if straight and math.isfinite(self.rate):
+        if straight and not self.calibrated and math.isfinite(self.rate):
             rs += (1.0, self.rate, self.roll_int, t)
+        elif not straight and rs[0] >= self.min_straight:
+            self.calibrated = True
         d = llt_b - b0
         if rs[0] < self.min_straight:
             return llt_b

@@ -449,3 +449,26 @@ def test_the_measured_roll_gain_is_off_by_default_and_leaves_every_output_unchan
 def test_impossible_roll_gain_values_are_refused_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         PredictiveTuning(**{field: value})
+
+
+def test_the_gyro_bias_is_the_first_straights_and_a_later_straight_does_not_move_it():
+    """The fault: after a lane change the trailer still swings in roll on the next straight, and a bias averaged
+    over every straight sample would take that swing for bias. Here the stream returns to its first straight's
+    readings with the roll gyro reading 4 mrad/s more (a swinging trailer): the later straight samples are
+    straights to ``adaptive_llt`` but the measured bias stays the first straight's."""
+    bias = 0.003
+    rows, _ = _rolling_stream(bias=bias)
+    t_end = rows[-1]["time_s"]
+    later = [
+        dict(rows[k], time_s=round(t_end + 0.1 * (k + 1), 10), roll_rate_trailer_radps=bias + 0.004) for k in range(20)
+    ]
+    est = PredictiveLLT(P, predictive=ROLL_GAIN)
+    for r in rows:
+        est.step(r)
+    assert est.measured_roll.calibrated
+    assert est.measured_roll.gyro_bias_radps == pytest.approx(bias, abs=1e-12)
+    n_before = est._cal.n
+    for r in later:
+        est.step(r)
+    assert est._cal.n > n_before + 10  # they are straight samples
+    assert est.measured_roll.gyro_bias_radps == pytest.approx(bias, abs=1e-12)
