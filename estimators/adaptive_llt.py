@@ -184,6 +184,7 @@ class AdaptiveLLT(Estimator):
         self._diffs: dict[str, list[float]] = {}
         self.prediction_features: dict[str, float] = {}
         self.features: dict[str, float] = {}
+        self.roll_rate_confirmed = math.nan  # the roll gyro's last good value, before the bias correction (rad/s)
         self.llt_a_gated = 0
         self.slip_llt_a = math.nan
 
@@ -232,6 +233,7 @@ class AdaptiveLLT(Estimator):
         pr = self._confirmed(
             "roll_rate_trailer_radps", self._value(clean, "roll_rate_trailer_radps"), tu.confirm_roll_rate_radps
         )
+        self.roll_rate_confirmed = pr
         r = self._confirmed(
             "yaw_rate_tractor_radps", self._value(clean, "yaw_rate_tractor_radps"), tu.confirm_yaw_rate_radps
         )

@@ -56,6 +56,7 @@ class MeasuredRollGain:
         self.alpha = 1.0 / kappa
         self.scale = 1.0
         self.measured_llt = math.nan
+        self.base = math.nan  # the last LLT_B returned by ``update``: the one the prediction starts from
         self.gyro_bias_radps = math.nan
 
     def integrate(self, rate: float, dt: float) -> None:
@@ -75,6 +76,7 @@ class MeasuredRollGain:
             self.calibrated = True
         d = llt_b - b0
         if rs[0] < self.min_straight:
+            self.base = llt_b
             return llt_b
         n = rs[0]
         self.gyro_bias_radps = bias = rs[1] / n
@@ -90,4 +92,5 @@ class MeasuredRollGain:
         lo, hi = self.scale_range
         scale = 1.0 / (self.kappa * self.alpha) if self.alpha > 0 else hi
         self.scale = min(hi, max(lo, scale))
-        return b0 + self.scale * d
+        self.base = b0 + self.scale * d
+        return self.base

@@ -168,20 +168,21 @@ class PredictiveTuning:
     (docs/predictive_llt.md): it warns every lifting spiral >= 1 s ahead at theta = 0.99 but alarms in the
     yaw-driven lane changes as rate-and-hold does (11 of 22 realistic runs without a lift, against 4): off."""
     roll_gain_correction: float = 0.0
-    """1: the **measured-roll gain**. ``adaptive_llt``'s LLT_B departs from its straight-line value with a
-    per-run gain error of s.d. 0.08 (the c.g. height its quasi-static model cannot see), which the warning's
-    prediction inherits. Eq. 22 on the roll the gyro measures, y = 2 K_φs,r φ / (T F) + 2 z_r (a_y − a_y,0 − g φ)
-    / (g T) with F the axle-load signal, reads the suspension's moment instead and needs no c.g. height (its
-    ratio to the true departure is ``roll_gain_kappa`` within 0.02 with an exact gyro). The roll φ is the raw
-    gyro integrated from the first sample, less its mean on the straights and less the gyro bias measured there
-    (the mean roll rate of the straight samples, which ``adaptive_llt`` calibrates on: the straight must be a
-    settled one). The ratio α of the departure D to y is learnt online by least squares, α = (W / κ + Σ D y) /
-    (W + Σ y²) over the samples off the straight with ``roll_gain_learn_llt`` ≤ |D| < ``gain_learn_max_llt``,
-    W = ``roll_gain_prior_weight``, and the prediction starts from the straight-line value plus D / (κ α) instead
-    of ``adaptive_llt``'s LLT_B (the learnt steer gain G is then learnt on that too). ``llt_b`` itself is left
-    as ``adaptive_llt``'s. 0: off (the merged version)."""
-    roll_gain_kappa: float = 1.0
-    """κ, the ratio of eq. 22 on the measured roll to the true LLT_B departure (fitted on the tuning campaign)."""
+    """1: the **measured-roll gain**. ``adaptive_llt``'s LLT_B departs from its straight-line value with a per-run gain
+    error of s.d. 0.08 (the c.g. height its quasi-static model cannot see), which the warning's prediction inherits.
+    Eq. 22 on the roll the gyro measures, y = 2 K_φs,r φ / (T F) + 2 z_r (a_y − a_y,0 − g φ) / (g T) with F the
+    axle-load signal, reads the suspension's moment instead and needs no c.g. height (its ratio to the true
+    departure is ``roll_gain_kappa`` within 0.02 with an exact gyro). The roll φ is the raw gyro integrated from the
+    first sample, less its mean on the first straight and less the gyro bias measured there (the mean roll rate of
+    its samples, which ``adaptive_llt`` calibrates on: the straight must be a settled one;
+    ``estimators.measured_roll``). The ratio α of the departure D to y is learnt online by least squares, α = (W / κ
+    + Σ D y) / (W + Σ y²) over the samples off the straight with ``roll_gain_learn_llt`` ≤ |D| <
+    ``gain_learn_max_llt``, W = ``roll_gain_prior_weight``, and the prediction starts from the straight-line value
+    plus D / (κ α) instead of ``adaptive_llt``'s LLT_B (the learnt steer gain G is then learnt on that too).
+    ``llt_b`` itself is left as ``adaptive_llt``'s. 0: off (the merged version)."""
+    roll_gain_kappa: float = 1.06
+    """κ, the ratio of eq. 22 on the measured roll to the true LLT_B departure: 1.06, the mean ratio of the base's
+    departure with κ = 1 to the truth's on the ideal tuning runs (docs/predictive_llt.md, fifth round)."""
     roll_gain_prior_weight: float = 1.0
     """W, the weight of α's prior 1 / κ in units of Σ y² (a 1 s stretch at y = 0.3 gives 0.9)."""
     roll_gain_learn_llt: float = 0.2
@@ -483,8 +484,7 @@ class PredictiveLLT(AdaptiveLLT):
         straight = self._cal.n > n_straight
         dt = self._dt_last
         if pt.roll_gain_correction:  # the raw (confirmed) gyro, integrated on every sample
-            pr = self.features.get("roll_rate", math.nan) + float(self._x[1]) if self.features else math.nan
-            self.measured_roll.integrate(pr, dt)
+            self.measured_roll.integrate(self.roll_rate_confirmed, dt)
 
         sw = _number(sample, "steering_wheel_angle_rad", self.name)
         if not (math.isfinite(sw) and abs(sw) <= pt.steer_range_rad):

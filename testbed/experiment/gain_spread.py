@@ -21,7 +21,7 @@ c.g. height enters only through the roll itself.
 prediction from with ``MEASURED_ROLL`` (``PredictiveTuning.roll_gain_correction`` on, κ 1.06, W 1;
 docs/predictive_llt.md, "Fifth round"): the straight-line value plus ``adaptive_llt``'s departure times the learnt
 scale. With a run's configuration (``load_runs``) the sensor errors it had are rebuilt from its seed, as the
-simulator drew them (``testbed.scenario.sensors.SensorModel``): ``gyro_bias_error_mradps``, the bias the option
+simulator drew them (``RunConfig.sensor_model``): ``gyro_bias_error_mradps``, the bias the option
 measured on the straight less the true one, and ``axle_load_error_rel``, the axle-load signal's error over the true
 load. ``twin_effect`` compares each realistic run's measured-roll gain with its ideal twin's (the same manoeuvre,
 loading, speed and parameters) and regresses the ratio on those two errors.
@@ -74,7 +74,7 @@ __all__ = [
 ]
 
 _P = NominalParams()
-MEASURED_ROLL = PredictiveTuning(roll_gain_correction=1.0, roll_gain_kappa=1.06, roll_gain_prior_weight=1.0)
+MEASURED_ROLL = PredictiveTuning(roll_gain_correction=1.0, roll_gain_prior_weight=1.0)
 """The measured-roll gain as the fifth round measured it (off in ``predictive_llt``'s defaults)."""
 _EQ22 = steer_model(_P, PredictiveTuning())[2]
 """Eq. 22's row of ``predictive_llt``'s model, on [a_A, a_B, φ, φ̇]: 2 z_r / (g T) on a_B, 2 K_φs,r / (T F) on φ."""
@@ -105,10 +105,10 @@ def run_gain(run: TuningRun) -> dict[str, float | str] | None:
         measured.step(sample)
         if e.llt_b_valid:
             f = est.features
-            b0 = measured._b_sum / measured._b_n if measured._b_n else e.llt_b
+            base = measured.measured_roll.base  # nan before the first straight: the estimate itself
             rows.append(
                 (
-                    b0 + measured.measured_roll.scale * (e.llt_b - b0),
+                    base if math.isfinite(base) else e.llt_b,
                     float(rec["time_s"]),
                     e.llt_b,
                     float(rec["llt_b_true"]),
@@ -168,9 +168,7 @@ def _sensor_errors(run: TuningRun, roll: PredictiveLLT, load_signal_n: float) ->
     c = run.config
     if c is None:
         return {}
-    from testbed.scenario.sensors import SensorModel
-
-    model = SensorModel(c.sensor_profile(), c.rng(), 1.0 / c.estimator_rate_hz)
+    model = c.sensor_model()
     true_load = load_signal_n - model.axle_load_error_n
     params = ",".join(f"{k}={v}" for k, v in sorted((c.manoeuvre_params or {}).items()))
     return {

@@ -62,7 +62,6 @@ from testbed.experiment.recording import _clock, _Driver, _none_if_nan, _record,
 from testbed.io.files import temporary_name
 from testbed.scenario.driver import PathFollower, SpeedController, YawFollower
 from testbed.scenario.manoeuvres import PAPER_DURATION_S, build_path, build_yaw_history, manoeuvre_kind
-from testbed.scenario.sensors import SensorModel
 from testbed.sim.simulator import DEFAULT_CONTACT, DRAWN_LINKS, Simulator
 from testbed.vehicle.params import G_MPS2, VehicleParams
 from testbed.vehicle.truth import EVENT_KINDS, TruthMonitor, static_wheel_loads_n
@@ -186,9 +185,7 @@ def simulate(config: RunConfig, *, vehicle: VehicleParams | None = None, contact
     else:
         follower = PathFollower(path, wheelbase)
     driver = _Driver(follower, SpeedController(v0, veh), clock.dt_ctrl_s, t0_s=clock.n_settle * clock.dt_s)
-    sensors = SensorModel(
-        config.sensor_profile(), config.rng(), clock.dt_out_s, rolling_radius_m=tr.steer.tyre.rolling_radius_m
-    )
+    sensors = config.sensor_model(rolling_radius_m=tr.steer.tyre.rolling_radius_m)
     monitor = TruthMonitor(static_wheel_loads_n(veh), coupler_unlatched=veh.fifth_wheel.coupler_unlatched)
     recorder = _Recorder(path, sensors, monitor, driver)
     loop = closed_loop_for(config, veh, clock.dt_ctrl_s, clock.est_every)  # None: the open loop

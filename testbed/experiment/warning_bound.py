@@ -17,8 +17,8 @@ reads k b of LLT_B that is not there. e = k b with b drawn from the run's sensor
 times per run (seeded), and k = ``adaptive_llt``'s static coefficient (1.202 LLT_B per m/s²; the truth's
 own static LLT_B per static a_y on the paper grid's offset loads is 0.98-1.13, larger for lighter trailers).
 Every figure with e is the mean over the draws: an expected count. ``--bias actual`` takes instead each run's own
-draw, which its configuration reproduces (``RunConfig.rng`` feeds ``SensorModel``'s first draws): the ceiling of
-exactly these runs. Everything else of a realistic profile
+draw, which its configuration reproduces (``RunConfig.sensor_model``, the simulator's own construction): the
+ceiling of exactly these runs. Everything else of a realistic profile
 (noise, latency, the gyro bias, the unknown load) is left out: the ceiling is optimistic.
 
 **A gain error** (``--gain-sigma``): the oracle may also read g × LLT_B, g = 1 + σ_g N(0, 1) drawn per run, the
@@ -112,13 +112,12 @@ def truth_run(run_id: str, summary: Mapping[str, Any], tc: pd.DataFrame) -> Trut
     ``ValueError`` naming the run (one line)."""
     from testbed.errors import ConfigError
     from testbed.records.config import RunConfig
-    from testbed.scenario.sensors import SensorModel
 
     cfg = summary.get("config") or {}
     try:
         config = RunConfig.from_dict(cfg)
         profile = config.sensor_profile()
-        bias = float(SensorModel(profile, config.rng(), 1.0 / config.estimator_rate_hz).accel_bias_mps2[1])
+        bias = float(config.sensor_model().accel_bias_mps2[1])
     except (ConfigError, TypeError, ValueError, KeyError) as exc:
         raise ValueError(f"run {run_id}: its configuration does not load: {exc}".splitlines()[0]) from None
     return TruthRun(

@@ -22,7 +22,7 @@ from testbed.errors import ConfigError, TestbedError, did_you_mean
 from testbed.scenario.manoeuvres import MANOEUVRES as _MANOEUVRE_REGISTRY
 from testbed.scenario.manoeuvres import run_duration_s
 from testbed.scenario.sensors import SENSOR_PROFILES as _SENSOR_REGISTRY
-from testbed.scenario.sensors import SensorProfile
+from testbed.scenario.sensors import SensorModel, SensorProfile
 from testbed.vehicle.params import WHEEL_NAMES, Loading, VehicleParams
 from testbed.vehicle.truth import Event
 
@@ -345,6 +345,15 @@ class RunConfig:
 
         base = _SENSOR_REGISTRY[self.sensors]
         return replace(base, **self.sensor_params) if self.sensor_params else base
+
+    def sensor_model(self, rolling_radius_m: float = 0.51) -> SensorModel:
+        """The run's ``SensorModel`` as ``simulate`` builds it: its profile, a fresh ``rng()`` and the output
+        period. Its per-run draws (biases, radius mismatch, steering offset, axle-load error) are the run's own, so
+        an analysis can rebuild what the sensors got wrong from the configuration alone; ``rolling_radius_m`` (the
+        ABS's nominal r_0, the vehicle's in ``simulate``) enters no draw."""
+        return SensorModel(
+            self.sensor_profile(), self.rng(), self.output_stride * self.dt_s, rolling_radius_m=rolling_radius_m
+        )
 
     def _stride(self, name: str) -> int:
         rate = getattr(self, name)

@@ -412,10 +412,16 @@ def test_the_measured_roll_does_not_drift_with_the_gyro_bias():
 
 
 def test_the_measured_roll_gain_scales_a_departure_that_eq_22_does_not_confirm():
-    """A trailer whose accelerometer-based LLT_B departs 1.3 times as much as its measured roll says (a c.g. the
-    quasi-static model misreads): the scale the prediction starts from comes out near 1 / 1.3 relative to the same
-    stream where the two agree, and the prediction's base is the straight-line value plus the scaled departure."""
+    """A trailer whose suspension rolls 1.3 times less than its accelerometer-based LLT_B says (a c.g. the
+    quasi-static model misreads): eq. 22 on that roll is smaller by s / 1.3 + (1 − s), s the roll term's share of it
+    (the lateral-acceleration term is the same), so the scale the prediction starts from is that factor times the
+    scale of the same stream where the two agree (with W ≈ 0, α is the plain least-squares ratio); measured within
+    0.5 % (s varies a little over the turn), asserted within 1 %. The prediction's base is the straight-line value
+    plus the scaled departure."""
     rows, phi = _rolling_stream()
+    c = steer_model(P, ROLL_GAIN)[2]
+    k_roll = c[2] - c[1] * P.g_mps2  # eq. 22 per rad of roll, its a_y − g φ term included
+    share = k_roll * 0.029 / (k_roll * 0.029 + c[1])  # the stream's roll of 0.029 rad per m/s²
     est = PredictiveLLT(P, predictive=dataclasses_replace(ROLL_GAIN, roll_gain_prior_weight=1e-6))
     ref = PredictiveLLT(P, predictive=dataclasses_replace(ROLL_GAIN, roll_gain_prior_weight=1e-6))
     weak = [dict(r) for r in rows]
@@ -423,18 +429,33 @@ def test_the_measured_roll_gain_scales_a_departure_that_eq_22_does_not_confirm()
         r["roll_rate_trailer_radps"] /= 1.3  # the suspension rolls 1.3 times less than the specific force implies
     for r, rw in zip(rows, weak):
         ref.step(r)
-        est.step(rw)
+        last = est.step(rw).llt_b
+    assert est.measured_roll.scale / ref.measured_roll.scale == pytest.approx(share / 1.3 + (1.0 - share), rel=0.01)
     assert est.measured_roll.scale / ref.measured_roll.scale == pytest.approx(1.0 / 1.3, rel=0.1)
+    b0 = est._b_sum / est._b_n
+    assert est.measured_roll.base == pytest.approx(b0 + est.measured_roll.scale * (last - b0), rel=1e-12)
 
 
 def test_the_measured_roll_gain_is_off_by_default_and_leaves_every_output_unchanged():
+    """Off by default, it never moves (on a stream with a gyro bias and a turn). On with its scale held at 1
+    (``roll_gain_range`` (1, 1)) it must give the default's outputs (to rounding): the option changes the prediction
+    only through the scale."""
     rows, _ = _rolling_stream(bias=0.003)
-    a, b = PredictiveLLT(P), PredictiveLLT(P, predictive=PredictiveTuning(roll_gain_correction=0.0))
+    a = PredictiveLLT(P)
+    b = PredictiveLLT(P, predictive=dataclasses_replace(ROLL_GAIN, roll_gain_range=(1.0, 1.0)))
+    free = PredictiveLLT(P, predictive=ROLL_GAIN)
+    moved = False
     for r in rows:
-        ea, eb = a.step(r), b.step(r)
-        assert ea == eb or (ea.llt_b_pred == eb.llt_b_pred)
+        ea, eb, ef = a.step(r), b.step(r), free.step(r)
+        assert (ea.llt_b_valid, ea.llt_b_pred_valid) == (eb.llt_b_valid, eb.llt_b_pred_valid)
+        for name in ("llt_a", "llt_b", "llt_b_pred"):  # b0 + 1 · (llt_b − b0) is llt_b to rounding
+            va, vb = getattr(ea, name), getattr(eb, name)
+            assert va == pytest.approx(vb, abs=1e-12) or (math.isnan(va) and math.isnan(vb)), name
+        moved = moved or (math.isfinite(ef.llt_b_pred) and ef.llt_b_pred != ea.llt_b_pred)
+    assert moved  # the free scale does change the prediction: the comparison above can fail
     assert PredictiveTuning().roll_gain_correction == 0.0
     assert a.measured_roll.scale == 1.0 and math.isnan(a.measured_roll.measured_llt)
+    assert a.measured_roll.straight_sums[0] == 0 and b.measured_roll.straight_sums[0] > 0
 
 
 @pytest.mark.parametrize(
